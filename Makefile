@@ -1,0 +1,47 @@
+# Set-up and entry points. `make test` and `make train` bootstrap .venv themselves.
+#
+# gym-super-mario-bros 9 and nes-py 9 need Python >= 3.13. We look for one as
+# python3.13, python3, python, then pyenv's 3.13; `make test PYTHON=/path/to/python`
+# overrides the search.
+
+VENV   := .venv
+VPY    := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+# Recursive on purpose: the search runs only when a venv must be created.
+PYTHON ?= $(shell \
+	for c in python3.13 python3 python; do \
+		if $$c -c 'import sys; sys.exit(sys.version_info < (3, 13))' >/dev/null 2>&1; then \
+			command -v $$c; exit 0; fi; \
+	done; \
+	p=$$(pyenv prefix 3.13 2>/dev/null | head -n 1); \
+	if [ -n "$$p" ] && "$$p/bin/python3" -c 'import sys; sys.exit(sys.version_info < (3, 13))' >/dev/null 2>&1; then \
+		echo "$$p/bin/python3"; fi)
+
+.PHONY: test train bench venv clean
+
+test: $(STAMP)
+	$(VPY) -m pytest
+
+bench: $(STAMP)
+	$(VPY) bin/bench.py env
+
+venv: $(STAMP)
+
+$(VPY):
+	@if [ -z "$(PYTHON)" ]; then \
+		echo "error: no Python >= 3.13 found (tried python3.13, python3, python, pyenv 3.13); install one or run 'make test PYTHON=/path/to/python3.13'" >&2; \
+		exit 1; fi
+	@if ! "$(PYTHON)" -c 'import sys; sys.exit(sys.version_info < (3, 13))' >/dev/null 2>&1; then \
+		echo "error: PYTHON=$(PYTHON) is not a Python >= 3.13; gym-super-mario-bros 9 and nes-py 9 need it" >&2; \
+		exit 1; fi
+	"$(PYTHON)" -m venv $(VENV)
+	$(VPY) -m pip install --quiet --upgrade pip
+
+# Reinstall only when the project's metadata changes.
+$(STAMP): pyproject.toml | $(VPY)
+	$(VPY) -m pip install --quiet -e '.[test]'
+	@touch $@
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

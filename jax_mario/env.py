@@ -1,0 +1,284 @@
+"""The paper's Super Mario Bros environment (Grebenisan et al. 2019, sections 2.1-2.4).
+
+One agent step repeats the chosen action for ``frame_skip`` emulator frames, sums
+the per-frame rewards and stops at the frame that ends the episode. The
+observation is the pixel-wise max of the last two frames of that step, in
+grayscale, resized to 84x84, stacked with the three observations before it:
+a (4, 84, 84) uint8 array, channel first, newest frame last.
+
+The paper's reward (section 2.3) is rebuilt from the emulator's RAM on every
+frame, the same values gym-super-mario-bros reports in ``info``, so it does not
+depend on the package's reward, which changed in gym-super-mario-bros 9.
+
+Speed: the emulator costs about 1-2 ms a frame, so the loop avoids the known
+slow paths: the package builds a 40-key ``info`` every frame, Gymnasium's
+``GrayscaleObservation`` computes in float64, and the RGB screen is a strided
+view. We advance the emulator directly, read five RAM values a frame, take
+nes-py's native grayscale copy and let cv2 resize.
+"""
+
+from __future__ import annotations
+
+import operator
+
+import cv2
+import gymnasium as gym
+import numpy as np
+from gym_super_mario_bros import SuperMarioBrosEnv
+from gym_super_mario_bros.actions import COMPLEX_MOVEMENT, RIGHT_ONLY, SIMPLE_MOVEMENT
+from nes_py.wrappers import JoypadSpace
+
+# Section 2.4: Stay Still, Move Right, Jump, Jump Right, High Jump.
+PAPER_ACTIONS = (("NOOP",), ("right",), ("A",), ("right", "A"), ("right", "A", "B"))
+
+ACTION_SETS = {
+    "paper": PAPER_ACTIONS,
+    "right_only": tuple(map(tuple, RIGHT_ONLY)),
+    "simple": tuple(map(tuple, SIMPLE_MOVEMENT)),
+    "complex": tuple(map(tuple, COMPLEX_MOVEMENT)),
+}
+REWARDS = ("paper", "package")
+WORLDS = range(1, 9)
+STAGES = range(1, 5)
+FRAME_SIZE = 84
+
+# Section 2.3: death penalty and the clip of the per-frame reward.
+DEATH_PENALTY = -25
+REWARD_CLIP = 15
+# A jump of x_pos by more than this in one frame is a reset or warp, not progress.
+MAX_FRAME_DX = 5
+
+
+def action_bytes(action_set: str) -> tuple[int, ...]:
+    """Controller bytes (NES button bitmaps) of a named action set, in action order."""
+    if action_set not in ACTION_SETS:
+        raise ValueError(
+            f"unknown action set {action_set!r}: valid choices are {', '.join(map(repr, ACTION_SETS))}"
+        )
+    button_map = JoypadSpace._button_map
+    return tuple(
+        int(np.bitwise_or.reduce([button_map[b] for b in buttons]))
+        for buttons in ACTION_SETS[action_set]
+    )
+
+
+def paper_frame_reward(
+    x_pos: int, x_last: int, time: int, time_last: int, dying: bool
+) -> tuple[float, float]:
+    """The paper's reward for one emulator frame (section 2.3), unclipped and clipped.
+
+    r = clip(V + C + D, -15, 15) with V = x_pos - x_last (0 when |V| > 5: a reset
+    or warp, not a move), C = time - time_last (0 when the clock goes up, so -1 on
+    a tick) and D = -25 on a frame where Mario is dying or dead.
+    """
+    v = x_pos - x_last
+    if abs(v) > MAX_FRAME_DX:
+        v = 0
+    c = min(time - time_last, 0)
+    d = DEATH_PENALTY if dying else 0
+    r = float(v + c + d)
+    return r, float(min(max(r, -REWARD_CLIP), REWARD_CLIP))
+
+
+def max_pool(older: np.ndarray, newer: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Pixel-wise max of two consecutive frames (Mnih et al. 2015), removing NES sprite flicker."""
+    return np.maximum(older, newer, out=out)
+
+
+def downsample(gray: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """A 240x256 grayscale screen resized to 84x84 uint8 (section 2.2), area-averaged as the Atari DQN."""
+    return cv2.resize(gray, (FRAME_SIZE, FRAME_SIZE), dst=out, interpolation=cv2.INTER_AREA)
+
+
+def _check_choice(name: str, value, choices) -> None:
+    if value not in choices:
+        valid = f"{choices[0]}..{choices[-1]}" if isinstance(choices, range) else ", ".join(map(repr, choices))
+        raise ValueError(f"invalid {name} {value!r}: valid choices are {valid}")
+
+
+def _check_positive(name: str, value) -> None:
+    if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+        raise ValueError(f"invalid {name} {value!r}: must be an integer >= 1")
+
+
+class MarioEnv(gym.Env):
+    """Super Mario Bros as the paper plays it; build it with :func:`make_env`."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 60}
+
+    def __init__(
+        self,
+        world: int = 1,
+        stage: int = 1,
+        actions: str = "paper",
+        reward: str = "paper",
+        frame_skip: int = 4,
+        frame_stack: int = 4,
+        stall_steps: int | None = None,
+        render_mode: str | None = None,
+    ):
+        _check_choice("world", world, WORLDS)
+        _check_choice("stage", stage, STAGES)
+        _check_choice("action set", actions, tuple(ACTION_SETS))
+        _check_choice("reward", reward, REWARDS)
+        _check_positive("frame_skip", frame_skip)
+        _check_positive("frame_stack", frame_stack)
+        if stall_steps is not None:
+            _check_positive("stall_steps", stall_steps)
+        _check_choice("render_mode", render_mode, (None, "rgb_array"))
+
+        self.world, self.stage = world, stage
+        self.action_set, self.reward_kind = actions, reward
+        self.frame_skip, self.frame_stack = frame_skip, frame_stack
+        self.stall_steps = stall_steps
+        self.render_mode = render_mode
+        self.controller_bytes = action_bytes(actions)
+        self.action_space = gym.spaces.Discrete(len(self.controller_bytes))
+        self.observation_space = gym.spaces.Box(
+            0, 255, (frame_stack, FRAME_SIZE, FRAME_SIZE), np.uint8
+        )
+        self.nes = SuperMarioBrosEnv(target=(world, stage))
+        # Two full-size grayscale buffers: the previous and the current frame of a skip.
+        self._gray = np.empty((2, 240, 256), np.uint8)
+        self._stack = np.zeros(self.observation_space.shape, np.uint8)
+        self._done = True
+
+    # -- emulator access -------------------------------------------------------------
+
+    def _readout(self) -> tuple[int, int, bool, bool]:
+        """x_pos, clock, dying-or-dead and flag of the current frame, as the package's info has them."""
+        nes = self.nes
+        return nes._x_position, nes._time, nes._is_dying or nes._is_dead, nes._flag_get
+
+    def _advance(self, byte: int) -> tuple[float, float, bool]:
+        """One emulator frame: (unclipped reward, clipped reward, terminated)."""
+        if self.reward_kind == "package":
+            _, clipped, terminated, _, info = self.nes.step(byte)
+            self._x, self._time, _, _ = self._readout()
+            return info["reward_total_unclipped"], clipped, terminated
+        # The paper's reward: the same frame advance and end-of-episode rule as
+        # NESEnv.step, without the package's per-frame reward and info.
+        self.nes._frame_advance(byte)
+        x, time, dying, flag = self._readout()
+        unclipped, clipped = paper_frame_reward(x, self._x, time, self._time, dying)
+        self._x, self._time = x, time
+        return unclipped, clipped, dying or flag
+
+    def _push(self, gray: np.ndarray) -> np.ndarray:
+        """Shift the frame stack by one, newest frame last, and return a copy of it."""
+        self._stack[:-1] = self._stack[1:]
+        downsample(gray, out=self._stack[-1])
+        return self._stack.copy()
+
+    def _info(self, reward: float, unclipped: float, frames: int) -> dict:
+        nes = self.nes
+        return {
+            "x_pos": self._x,
+            "x_pos_max": self._x_max,
+            "y_pos": nes._y_position,
+            "time": self._time,
+            "flag_get": nes._flag_get,
+            "life": nes._life,
+            "score": nes._score,
+            "coins": nes._coins,
+            "status": nes._player_status,
+            "is_dying": nes._is_dying,
+            "is_dead": nes._is_dead,
+            "world": nes._world,
+            "stage": nes._stage,
+            "reward": reward,
+            "reward_unclipped": unclipped,
+            "frames": frames,
+        }
+
+    # -- Gymnasium API -----------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Restart the stage; the stack is filled with copies of the first frame."""
+        super().reset(seed=seed)
+        self.nes.reset(seed=seed)
+        self._x, self._time, _, _ = self._readout()
+        self._x_max, self._stall = self._x, 0
+        self.nes.observation("grayscale", output=self._gray[1])
+        self._stack[:] = downsample(self._gray[1])
+        self._done = False
+        return self._stack.copy(), self._info(0.0, 0.0, 0)
+
+    def step(self, action):
+        """Repeat ``action`` for ``frame_skip`` frames; return the Gymnasium 5-tuple."""
+        if self._done:
+            raise RuntimeError("step() called on a finished episode: call reset() first")
+        try:
+            index = operator.index(action)
+        except TypeError:
+            raise ValueError(f"invalid action {action!r}: must be an integer") from None
+        if not 0 <= index < len(self.controller_bytes):
+            raise ValueError(
+                f"invalid action {index} for the {self.action_set!r} action set: "
+                f"valid actions are 0..{len(self.controller_bytes) - 1}"
+            )
+        byte = self.controller_bytes[index]
+        reward = unclipped = 0.0
+        terminated = False
+        frames = 0
+        while frames < self.frame_skip and not terminated:
+            u, r, terminated = self._advance(byte)
+            unclipped += u
+            reward += r
+            frames += 1
+            # The step may end at any frame and the last two frames are pooled, so
+            # every frame is copied, alternating between the two buffers.
+            self.nes.observation("grayscale", output=self._gray[frames % 2])
+        newest = self._gray[frames % 2]
+        frame = max_pool(self._gray[(frames - 1) % 2], newest) if frames > 1 else newest
+        obs = self._push(frame)
+
+        if self._x > self._x_max:
+            self._x_max, self._stall = self._x, 0
+        else:
+            self._stall += 1
+        truncated = (
+            not terminated and self.stall_steps is not None and self._stall >= self.stall_steps
+        )
+        self._done = terminated or truncated
+        return obs, reward, terminated, truncated, self._info(reward, unclipped, frames)
+
+    def render(self):
+        """The current screen at the emulator's full resolution, (240, 256, 3) RGB uint8."""
+        if self.render_mode == "rgb_array":
+            return self.nes.observation("rgb_array_contiguous")
+        return None
+
+    def close(self):
+        if self.nes._env is not None:
+            self.nes.close()
+
+    def get_action_meanings(self) -> list[str]:
+        return [" ".join(buttons) for buttons in ACTION_SETS[self.action_set]]
+
+
+def make_env(
+    world: int = 1,
+    stage: int = 1,
+    actions: str = "paper",
+    reward: str = "paper",
+    frame_skip: int = 4,
+    frame_stack: int = 4,
+    stall_steps: int | None = None,
+    render_mode: str | None = None,
+) -> MarioEnv:
+    """Super Mario Bros world-stage as the paper defines it (sections 2.1-2.4).
+
+    Args:
+        world, stage: the level, 1-8 and 1-4; the episode ends at the first death or the flag.
+        actions: ``"paper"`` (Stay Still, Move Right, Jump, Jump Right, High Jump) or one
+            of gym-super-mario-bros' ``"right_only"``, ``"simple"``, ``"complex"``.
+        reward: ``"paper"`` (section 2.3, rebuilt per frame) or ``"package"``
+            (gym-super-mario-bros 9's own reward, passed through).
+        frame_skip: emulator frames per agent step; the observation max-pools the last two.
+        frame_stack: observations stacked into one state, newest last.
+        stall_steps: truncate the episode when x_pos has not passed its maximum for this
+            many agent steps; ``None`` (the paper) never truncates.
+        render_mode: ``"rgb_array"`` to let :meth:`MarioEnv.render` return full-size frames.
+    """
+    return MarioEnv(world, stage, actions, reward, frame_skip, frame_stack, stall_steps, render_mode)
