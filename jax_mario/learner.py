@@ -1,0 +1,137 @@
+"""The functional learner: targets, the Huber loss and the jitted Adam update (sections 3.5-3.7).
+
+Three variants, one formula. :func:`bootstrap_target` picks the next action with
+``next_q_online if double else next_q_target`` and evaluates it with
+``next_q_target``; the variants differ only in which params feed the two arrays:
+
+- ``dqn``: both from the online params theta, y = r + g (1 - d) max_a Q(s', a; theta).
+  The paper's Algorithm 1: no target network.
+- ``dqn-target``: from the target params theta', copied every C updates,
+  y = r + g (1 - d) max_a Q(s', a; theta'). Nature DQN (Mnih et al. 2015), and what
+  the paper's code ran under the name DDQN.
+- ``ddqn``: the online params pick, the target params evaluate,
+  y = r + g (1 - d) Q(s', argmax_a Q(s', a; theta); theta'). Double DQN of van Hasselt
+  et al. (2015). The paper's printed Algorithm 3 swaps the roles (the target network
+  picks, the online network evaluates); we follow van Hasselt et al.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+from flax.training import train_state
+
+from jax_mario.networks import QNetwork, init_params
+
+VARIANTS = ("dqn", "dqn-target", "ddqn")
+
+
+class Batch(NamedTuple):
+    """A batch of transitions (s, a, r, s', done): uint8 stacks, int32 actions, float32 rest."""
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array
+    next_obs: jax.Array
+    done: jax.Array
+
+
+class LearnerState(train_state.TrainState):
+    """Online params, target params, Adam state and the update counter ``step``.
+
+    The hyper-parameters that shape the computation are static fields, so
+    :func:`update` takes nothing but the state and a batch.
+    """
+
+    target_params: Any
+    variant: str = struct.field(pytree_node=False)
+    gamma: float = struct.field(pytree_node=False)
+    target_every: int = struct.field(pytree_node=False)
+    huber_delta: float = struct.field(pytree_node=False)
+
+
+def bootstrap_target(next_q_online, next_q_target, reward, done, gamma, double: bool):
+    """y = r + gamma (1 - done) next_q_target[a*], a* = argmax of next_q_online if double else next_q_target.
+
+    Shapes (B, A), (B, A), (B,), (B,). With both Q arrays from the online params this
+    is the paper's Algorithm 1, line 10.
+    """
+    a_star = jnp.argmax(next_q_online if double else next_q_target, axis=-1)
+    next_value = jnp.take_along_axis(next_q_target, a_star[:, None], axis=-1)[:, 0]
+    return reward + gamma * (1.0 - done) * next_value
+
+
+def huber(td_error, delta: float = 1.0):
+    """The paper's equation (1): 0.5 e^2 for |e| <= delta, delta (|e| - delta / 2) otherwise."""
+    return optax.huber_loss(td_error, delta=delta)
+
+
+def create_state(
+    key: jax.Array,
+    num_actions: int,
+    variant: str = "ddqn",
+    lr: float = 2.5e-4,
+    gamma: float = 0.9,
+    target_every: int = 5000,
+    huber_delta: float = 1.0,
+) -> LearnerState:
+    """A fresh learner: He-initialised params from ``key``, target params equal to them, Adam."""
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant {variant!r}: valid choices are {', '.join(map(repr, VARIANTS))}")
+    params = init_params(key, num_actions)
+    return LearnerState.create(
+        apply_fn=QNetwork(num_actions).apply,
+        params=params,
+        tx=optax.adam(lr),
+        target_params=params,
+        variant=variant,
+        gamma=gamma,
+        target_every=target_every,
+        huber_delta=huber_delta,
+    )
+
+
+def td_targets(state: LearnerState, batch: Batch) -> jax.Array:
+    """The variant's bootstrap targets y for a batch (no gradient flows through them)."""
+    online = state.params
+    evaluator = online if state.variant == "dqn" else state.target_params
+    next_q_target = state.apply_fn(evaluator, batch.next_obs)
+    double = state.variant == "ddqn"
+    next_q_online = state.apply_fn(online, batch.next_obs) if double else next_q_target
+    y = bootstrap_target(next_q_online, next_q_target, batch.reward, batch.done, state.gamma, double)
+    return jax.lax.stop_gradient(y)
+
+
+def loss_fn(params, state: LearnerState, batch: Batch, y: jax.Array):
+    """Mean Huber loss of Q(s, a; params) against the targets y, and the taken actions' Q."""
+    q = state.apply_fn(params, batch.obs)
+    q_taken = jnp.take_along_axis(q, batch.action[:, None].astype(jnp.int32), axis=-1)[:, 0]
+    return huber(q_taken - y, state.huber_delta).mean(), q_taken
+
+
+@jax.jit
+def update(state: LearnerState, batch: Batch) -> tuple[LearnerState, dict]:
+    """One Adam step on the Huber loss of a batch; the target params follow every C updates.
+
+    After the n-th update, if n is a multiple of ``target_every``, the target params
+    are the online params just produced (variants with a target network).
+    Metrics: loss, mean Q of the taken actions, mean |TD error|, gradient norm.
+    """
+    y = td_targets(state, batch)
+    (loss, q_taken), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params, state, batch, y)
+    new = state.apply_gradients(grads=grads)
+    if state.variant != "dqn":
+        new = new.replace(
+            target_params=optax.periodic_update(new.params, state.target_params, new.step, state.target_every)
+        )
+    metrics = {
+        "loss": loss,
+        "q_mean": q_taken.mean(),
+        "td_abs": jnp.abs(y - q_taken).mean(),
+        "grad_norm": optax.tree.norm(grads),
+    }
+    return new, metrics

@@ -1,0 +1,64 @@
+"""The replay buffer of preallocated arrays (paper section 3.4)."""
+
+import numpy as np
+import pytest
+
+from jax_mario.replay import ReplayBuffer, transition_bytes
+
+SHAPE = (4, 6, 6)
+
+
+def filled(capacity=5, n=7, seed=0):
+    """Transition k has obs k, action k, reward k / 10, next obs k + 1, done k % 2."""
+    buf = ReplayBuffer(capacity, SHAPE, seed)
+    for k in range(n):
+        buf.add(np.full(SHAPE, k, np.uint8), k, k / 10, np.full(SHAPE, k + 1, np.uint8), k % 2 == 1)
+    return buf
+
+
+def test_ring_overwrites_the_oldest():
+    buf = filled(capacity=5, n=7)
+    assert len(buf) == 5 and buf.index == 2
+    assert buf.action.tolist() == [5, 6, 2, 3, 4]
+    assert (buf.obs[0] == 5).all() and (buf.next_obs[1] == 7).all()
+
+
+def test_sample_uses_the_same_indices_for_every_array():
+    buf = filled(capacity=50, n=30)
+    batches = [buf.sample(25) for _ in range(8)]
+    b = type(batches[0])(*(np.concatenate(arrays) for arrays in zip(*batches)))
+    k = b.action
+    assert k.max() < 30  # only the filled part
+    assert (b.obs == k[:, None, None, None]).all()
+    assert (b.next_obs == k[:, None, None, None] + 1).all()
+    np.testing.assert_allclose(b.reward, k / 10, rtol=1e-6)
+    np.testing.assert_array_equal(b.done, k % 2)
+    assert len(np.unique(k)) > 20  # it draws across the buffer
+
+
+def test_dtypes():
+    b = filled().sample(4)
+    assert (b.obs.dtype, b.next_obs.dtype, b.action.dtype, b.reward.dtype, b.done.dtype) == (
+        np.uint8, np.uint8, np.int32, np.float32, np.float32,
+    )
+
+
+def test_error_before_a_batch():
+    buf = filled(capacity=10, n=3)
+    with pytest.raises(ValueError, match="batch of 4 .* holding 3"):
+        buf.sample(4)
+    assert buf.sample(3).obs.shape == (3, *SHAPE)
+
+
+def test_sampling_is_reproducible_with_a_seed():
+    a, b, c = filled(seed=1), filled(seed=1), filled(seed=2)
+    draws = [[buf.sample(5).action for _ in range(3)] for buf in (a, b, c)]
+    assert all(np.array_equal(x, y) for x, y in zip(draws[0], draws[1]))
+    assert not all(np.array_equal(x, y) for x, y in zip(draws[0], draws[2]))
+
+
+def test_memory_is_reported_and_checked():
+    assert transition_bytes((4, 84, 84)) * 30_000 == pytest.approx(1.69e9, rel=0.01)
+    assert filled(capacity=5).nbytes == 5 * transition_bytes(SHAPE)
+    with pytest.raises(MemoryError, match="lower --buffer-size"):
+        ReplayBuffer(10**9, (4, 84, 84), 0)
