@@ -23,6 +23,10 @@ PYTHON ?= $(shell \
 test: $(STAMP)
 	$(VPY) -m pytest
 
+# The paper's DDQN run on 1-1 with its settings (10,000 episodes); extra flags via ARGS="...".
+train: $(STAMP)
+	$(VPY) bin/train.py --variant ddqn $(ARGS)
+
 bench: $(STAMP)
 	$(VPY) bin/bench.py env
 

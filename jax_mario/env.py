@@ -140,6 +140,8 @@ class MarioEnv(gym.Env):
         self.nes = SuperMarioBrosEnv(target=(world, stage))
         # Two full-size grayscale buffers: the previous and the current frame of a skip.
         self._gray = np.empty((2, 240, 256), np.uint8)
+        # With render_mode "rgb_array": every emulator frame of the last step (or the reset), full size.
+        self.frames: list[np.ndarray] = []
         self._stack = np.zeros(self.observation_space.shape, np.uint8)
         self._done = True
 
@@ -202,6 +204,8 @@ class MarioEnv(gym.Env):
         self.nes.observation("grayscale", output=self._gray[1])
         self._stack[:] = downsample(self._gray[1])
         self._done = False
+        if self.render_mode == "rgb_array":
+            self.frames = [self.nes.observation("rgb_array_contiguous")]
         return self._stack.copy(), self._info(0.0, 0.0, 0)
 
     def step(self, action):
@@ -218,6 +222,7 @@ class MarioEnv(gym.Env):
                 f"valid actions are 0..{len(self.controller_bytes) - 1}"
             )
         byte = self.controller_bytes[index]
+        self.frames = []
         reward = unclipped = 0.0
         terminated = False
         frames = 0
@@ -229,6 +234,8 @@ class MarioEnv(gym.Env):
             # The step may end at any frame and the last two frames are pooled, so
             # every frame is copied, alternating between the two buffers.
             self.nes.observation("grayscale", output=self._gray[frames % 2])
+            if self.render_mode == "rgb_array":
+                self.frames.append(self.nes.observation("rgb_array_contiguous"))
         newest = self._gray[frames % 2]
         frame = max_pool(self._gray[(frames - 1) % 2], newest) if frames > 1 else newest
         obs = self._push(frame)
@@ -244,9 +251,12 @@ class MarioEnv(gym.Env):
         return obs, reward, terminated, truncated, self._info(reward, unclipped, frames)
 
     def render(self):
-        """The current screen at the emulator's full resolution, (240, 256, 3) RGB uint8."""
+        """The current screen at the emulator's full resolution, (240, 256, 3) RGB uint8.
+
+        Every frame of the last step, not only the newest, is in ``env.frames``.
+        """
         if self.render_mode == "rgb_array":
-            return self.nes.observation("rgb_array_contiguous")
+            return self.frames[-1] if self.frames else self.nes.observation("rgb_array_contiguous")
         return None
 
     def close(self):
@@ -279,6 +289,7 @@ def make_env(
         frame_stack: observations stacked into one state, newest last.
         stall_steps: truncate the episode when x_pos has not passed its maximum for this
             many agent steps; ``None`` (the paper) never truncates.
-        render_mode: ``"rgb_array"`` to let :meth:`MarioEnv.render` return full-size frames.
+        render_mode: ``"rgb_array"`` to let :meth:`MarioEnv.render` return full-size frames
+            and keep every emulator frame of the last step in ``env.frames`` (for recordings).
     """
     return MarioEnv(world, stage, actions, reward, frame_skip, frame_stack, stall_steps, render_mode)

@@ -17,6 +17,7 @@ Three variants, one formula. :func:`bootstrap_target` picks the next action with
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -25,7 +26,7 @@ import optax
 from flax import struct
 from flax.training import train_state
 
-from jax_mario.networks import QNetwork, init_params
+from jax_mario.networks import init_params, q_network
 
 VARIANTS = ("dqn", "dqn-target", "ddqn")
 
@@ -70,6 +71,12 @@ def huber(td_error, delta: float = 1.0):
     return optax.huber_loss(td_error, delta=delta)
 
 
+@functools.lru_cache(maxsize=None)
+def adam(lr: float) -> optax.GradientTransformation:
+    """optax Adam, one object per learning rate so that jitted updates are traced once."""
+    return optax.adam(lr)
+
+
 def create_state(
     key: jax.Array,
     num_actions: int,
@@ -84,9 +91,9 @@ def create_state(
         raise ValueError(f"unknown variant {variant!r}: valid choices are {', '.join(map(repr, VARIANTS))}")
     params = init_params(key, num_actions)
     return LearnerState.create(
-        apply_fn=QNetwork(num_actions).apply,
+        apply_fn=q_network(num_actions).apply,
         params=params,
-        tx=optax.adam(lr),
+        tx=adam(lr),
         target_params=params,
         variant=variant,
         gamma=gamma,

@@ -7,6 +7,8 @@ ReLU between, He (Kaiming) initialisation as the paper's Algorithm 1, line 1.
 
 from __future__ import annotations
 
+import functools
+
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -30,6 +32,13 @@ class QNetwork(nn.Module):
         x = x.reshape((x.shape[0], -1))
         x = nn.relu(nn.Dense(512, kernel_init=he)(x))
         return nn.Dense(self.num_actions, kernel_init=he)(x)
+
+
+@functools.lru_cache(maxsize=None)
+def q_network(num_actions: int) -> QNetwork:
+    """One QNetwork per action count: its ``apply`` then compares equal across learner states,
+    so jitted functions that carry it as a static field are traced once."""
+    return QNetwork(num_actions)
 
 
 def init_params(key: jax.Array, num_actions: int, obs_shape: tuple[int, ...] = OBS_SHAPE):

@@ -1,0 +1,168 @@
+"""Command-line entry points behind the thin scripts in bin/.
+
+Exit codes: 0 done (or stopped by a signal with a checkpoint), 1 a run-time error
+(a bad or mismatched file, a non-finite loss), 2 invalid flags.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from jax_mario.checkpoint import CheckpointError
+from jax_mario.config import Config, add_config_flags
+
+RESUMABLE = {"total_steps", "episodes"}
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with a one-line error: the problem and the valid choices, exit 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 1
+
+
+def train_main(argv: list[str] | None = None) -> int:
+    parser = Parser(
+        prog="train.py",
+        description="Train DQN, Nature DQN or Double DQN on Super Mario Bros with the paper's settings "
+                    "(Grebenisan et al. 2019) as defaults.",
+    )
+    parser.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its checkpoint, with its "
+                        "own config; only --total-steps and --episodes may be given again")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_config_flags(parser)
+    args = vars(parser.parse_args(argv))
+    resume, progress_bar = args.pop("resume"), not args.pop("no_progress")
+
+    from jax_mario import rundir  # after parsing: --help should not wait for JAX
+
+    try:
+        if resume is not None:
+            extra = sorted(set(args) - RESUMABLE)
+            if extra:
+                flags = ", ".join("--" + e.replace("_", "-") for e in extra)
+                parser.error(f"with --resume only --total-steps and --episodes may be given, not {flags}")
+            run_dir = Path(resume)
+            config = rundir.read_config(run_dir).replace(run_dir=str(run_dir), **args)
+        else:
+            config = Config(**args)
+            run_dir = Path(config.run_dir) if config.run_dir else rundir.default_run_dir(config)
+            if (run_dir / "config.json").exists():
+                parser.error(f"{run_dir} already holds a run: pass --resume {run_dir}, or another --run-dir")
+            config = config.replace(run_dir=str(run_dir))
+    except CheckpointError as e:
+        return _fail(str(e))
+    except ValueError as e:
+        parser.error(str(e))
+
+    from jax_mario.train import Trainer
+
+    print(f"config: {config}\ndevice: {rundir.device_description()}\nrun directory: {run_dir}", file=sys.stderr)
+    try:
+        trainer = Trainer(config, run_dir, resume=resume is not None, progress_bar=progress_bar)
+    except (CheckpointError, MemoryError) as e:
+        return _fail(str(e))
+    return trainer.run()
+
+
+def evaluate_main(argv: list[str] | None = None) -> int:
+    parser = Parser(prog="evaluate.py", description="Play saved params, or the random policy, on Super Mario "
+                    "Bros; print the win rate, max x_pos and reward; optionally record the episodes.")
+    parser.add_argument("source", nargs="?", metavar="PARAMS_OR_RUN_DIR",
+                        help="a params.msgpack, or a run directory (its config sets the environment)")
+    parser.add_argument("--episodes", type=int, default=10, help="episodes to play (default 10)")
+    parser.add_argument("--epsilon", type=float, default=0.0, help="exploration while playing (default 0)")
+    parser.add_argument("--random", action="store_true", help="play the uniformly random policy instead")
+    parser.add_argument("--record", metavar="FILE", help="write the episodes to FILE.gif or FILE.mp4, full size")
+    parser.add_argument("--world", type=int, choices=range(1, 9), help="world (default: the run's, or 1)")
+    parser.add_argument("--stage", type=int, choices=range(1, 5), help="stage (default: the run's, or 1)")
+    parser.add_argument("--actions", help="action set of a bare params file (default: paper)")
+    parser.add_argument("--stall-steps", type=int, help="end an episode when x_pos has not grown for N steps")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the exploration draws (default 0)")
+    parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    args = parser.parse_args(argv)
+    if (args.source is None) == (not args.random):
+        parser.error("give PARAMS_OR_RUN_DIR, or --random (not both)")
+    if args.episodes < 1 or not 0 <= args.epsilon <= 1:
+        parser.error("--episodes must be >= 1 and --epsilon in [0, 1]")
+    if args.record and Path(args.record).suffix.lower() not in (".gif", ".mp4"):
+        parser.error(f"cannot record to {args.record}: valid formats are .gif, .mp4")
+
+    import json
+
+    from jax_mario import rundir
+    from jax_mario.checkpoint import load_params
+    from jax_mario.env import make_env
+    from jax_mario.evaluate import Recorder, evaluate
+
+    try:
+        config, params_path = Config(), None
+        if args.source is not None:
+            source = Path(args.source)
+            if source.is_dir():
+                config, params_path = rundir.read_config(source), source / "params.msgpack"
+            else:
+                params_path = source
+        changes = {k: getattr(args, k) for k in ("world", "stage", "actions", "stall_steps")
+                   if getattr(args, k) is not None}
+        config = config.replace(**changes)
+        env = make_env(config.world, config.stage, config.actions, config.reward, config.frame_skip,
+                       config.frame_stack, config.stall_steps, render_mode="rgb_array" if args.record else None)
+        params = None if args.random else load_params(params_path, int(env.action_space.n))
+    except ValueError as e:
+        parser.error(str(e))
+    except CheckpointError as e:
+        return _fail(str(e))
+
+    recorder = Recorder(args.record) if args.record else None
+    log = (lambda m: print(m, file=sys.stderr))
+    try:
+        result = evaluate(env, params, args.episodes, args.epsilon, args.seed, recorder, progress=log)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    result.update(world=config.world, stage=config.stage, source=args.source, record=args.record)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        who = "random policy" if args.random else f"{params_path} at epsilon {args.epsilon}"
+        print(f"{who}, {config.world}-{config.stage}, {args.episodes} episodes: win rate "
+              f"{100 * result['win_rate']:.0f} %, max x_pos mean {result['mean_max_x_pos']:.0f} / max "
+              f"{result['max_max_x_pos']}, mean reward {result['mean_reward']:.1f}")
+        if args.record:
+            print(f"recorded to {args.record}")
+        if not args.random and args.epsilon == 0 and args.episodes > 1:
+            print("note: at epsilon 0 the deterministic emulator replays the same episode each time")
+    return 0
+
+
+def plot_main(argv: list[str] | None = None) -> int:
+    parser = Parser(prog="plot.py", description="The paper's Figure 1 from runs: reward and win percentage "
+                    "as moving averages over episodes, one line a variant.")
+    parser.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories")
+    parser.add_argument("-o", "--output", default="figure1.png", help="image to write (default figure1.png)")
+    parser.add_argument("--window", type=int, default=500, help="moving-average window in episodes (default 500)")
+    args = parser.parse_args(argv)
+    if args.window < 1:
+        parser.error("--window must be >= 1")
+    if Path(args.output).suffix.lower() not in (".png", ".pdf", ".svg"):
+        parser.error(f"cannot write {args.output}: valid formats are .png, .pdf, .svg")
+
+    from jax_mario.plot import figure1
+
+    try:
+        curves = figure1([Path(r) for r in args.runs], Path(args.output), args.window)
+    except CheckpointError as e:
+        return _fail(str(e))
+    for variant, c in curves.items():
+        print(f"{variant}: {c['runs']} run(s), {c['episodes']} episodes, last {args.window}: reward "
+              f"{c['reward'][-1]:.0f}, wins {c['win_percent'][-1]:.1f} %")
+    print(f"wrote {args.output}")
+    return 0

@@ -1,0 +1,126 @@
+"""One frozen configuration: the single source of every default (the paper's section 3.7 table).
+
+Every field is a command-line flag of ``bin/train.py`` (``--field-name``), is checked
+when the config is built, and is written to the run's ``config.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from dataclasses import dataclass
+
+from jax_mario.env import ACTION_SETS, REWARDS, STAGES, WORLDS
+from jax_mario.exploration import SCHEDULES
+from jax_mario.learner import VARIANTS
+
+ENVIRONMENTS = ("mario",)
+
+
+def _opt(default, help: str, choices=None, type=None):
+    return dataclasses.field(default=default, metadata={"help": help, "choices": choices, "type": type})
+
+
+@dataclass(frozen=True)
+class Config:
+    """Training settings; the defaults are the paper's (section 3.7 and its code)."""
+
+    # -- what to learn ------------------------------------------------------------------
+    variant: str = _opt("ddqn", "dqn: no target network (Algorithm 1); dqn-target: Nature DQN, what the "
+                        "paper's code ran as DDQN; ddqn: double DQN of van Hasselt et al.", VARIANTS)
+    env: str = _opt("mario", "environment", ENVIRONMENTS)
+    world: int = _opt(1, "world, 1-8", tuple(WORLDS))
+    stage: int = _opt(1, "stage, 1-4", tuple(STAGES))
+    actions: str = _opt("paper", "action set (paper: Stay Still, Move Right, Jump, Jump Right, High Jump)",
+                        tuple(ACTION_SETS))
+    reward: str = _opt("paper", "reward: the paper's section 2.3, or the package's own", REWARDS)
+    frame_skip: int = _opt(4, "emulator frames per agent step")
+    frame_stack: int = _opt(4, "frames stacked into one state")
+    stall_steps: int | None = _opt(None, "truncate an episode when x_pos has not grown for this many "
+                                   "agent steps (default: never, as the paper)", type=int)
+    # -- budget ---------------------------------------------------------------------------
+    episodes: int = _opt(10_000, "stop after this many episodes")
+    total_steps: int | None = _opt(None, "stop after this many agent steps (default: no limit)", type=int)
+    seed: int = _opt(0, "fixes the run on the CPU: initial params, exploration, replay sampling")
+    # -- learner (section 3.7 table) -----------------------------------------------------------
+    lr: float = _opt(2.5e-4, "Adam learning rate")
+    gamma: float = _opt(0.9, "discount rate")
+    huber_delta: float = _opt(1.0, "delta of the Huber loss, equation (1)")
+    batch_size: int = _opt(32, "transitions per update")
+    target_every: int = _opt(5000, "copy the online params to the target params every C updates")
+    train_every: int = _opt(1, "agent steps per update (the paper: 1, an update after every step)")
+    learning_starts: int = _opt(32, "learn once the buffer holds this many transitions, and at least "
+                                "one batch (the paper: one batch)")
+    # -- exploration ---------------------------------------------------------------------------
+    epsilon_schedule: str = _opt("paper", "paper: max(end, start * decay ** updates); linear: start to "
+                                 "end over --epsilon-steps agent steps", SCHEDULES)
+    epsilon_start: float = _opt(1.0, "initial exploration rate")
+    epsilon_end: float = _opt(0.02, "final exploration rate")
+    epsilon_decay: float = _opt(0.99, "per-update factor of the paper's schedule")
+    epsilon_steps: int = _opt(100_000, "agent steps of the linear schedule")
+    # -- replay ----------------------------------------------------------------------------------
+    buffer_size: int = _opt(30_000, "replay capacity in transitions (30,000 take 1.7 GB)")
+    # -- the run ---------------------------------------------------------------------------------
+    run_dir: str | None = _opt(None, "where to write the run (default runs/<variant>-<world>-<stage>-"
+                               "seed<seed>-<timestamp>)", type=str)
+    checkpoint_every: int = _opt(25_000, "write the full training state every N agent steps (and at the end)")
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value, choices = getattr(self, f.name), f.metadata["choices"]
+            if choices is not None and value not in choices:
+                shown = f"{choices[0]}..{choices[-1]}" if isinstance(choices[0], int) else ", ".join(choices)
+                raise ValueError(f"invalid --{_flag(f.name)} {value!r}: valid choices are {shown}")
+        for name in ("frame_skip", "frame_stack", "episodes", "batch_size", "target_every", "train_every",
+                     "buffer_size", "checkpoint_every", "epsilon_steps"):
+            _require(name, getattr(self, name) >= 1, "must be >= 1")
+        for name in ("stall_steps", "total_steps"):
+            value = getattr(self, name)
+            _require(name, value is None or value >= 1, "must be >= 1")
+        _require("learning_starts", self.learning_starts >= 0, "must be >= 0")
+        _require("lr", self.lr > 0, "must be > 0")
+        _require("huber_delta", self.huber_delta > 0, "must be > 0")
+        _require("gamma", 0 <= self.gamma <= 1, "must be in [0, 1]")
+        _require("epsilon_decay", 0 < self.epsilon_decay <= 1, "must be in (0, 1]")
+        for name in ("epsilon_start", "epsilon_end"):
+            _require(name, 0 <= getattr(self, name) <= 1, "must be in [0, 1]")
+        _require("buffer_size", self.buffer_size >= self.batch_size, "must hold at least one batch")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "Config":
+        """A config from a dict such as config.json's ``config``; unknown keys are an error."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(values) - names
+        if unknown:
+            raise ValueError(f"unknown config keys {sorted(unknown)}: valid keys are {sorted(names)}")
+        return cls(**values)
+
+    def replace(self, **changes) -> "Config":
+        return dataclasses.replace(self, **changes)
+
+    def __str__(self) -> str:
+        return json.dumps(self.to_dict(), indent=2)
+
+
+def _flag(name: str) -> str:
+    return name.replace("_", "-")
+
+
+def _require(name: str, ok: bool, why: str) -> None:
+    if not ok:
+        raise ValueError(f"invalid --{_flag(name)}: {why}")
+
+
+def add_config_flags(parser: argparse.ArgumentParser) -> None:
+    """One flag per Config field; a flag not given is absent from the parsed namespace."""
+    for f in dataclasses.fields(Config):
+        kind = f.metadata["type"] or type(f.default)
+        parser.add_argument(
+            f"--{_flag(f.name)}", dest=f.name, type=kind, choices=f.metadata["choices"],
+            default=argparse.SUPPRESS, metavar=None if f.metadata["choices"] else f.name.upper(),
+            help=f"{f.metadata['help']} (default: {f.default})",
+        )

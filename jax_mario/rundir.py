@@ -1,0 +1,108 @@
+"""The run directory: config.json, episodes.csv and TensorBoard events.
+
+::
+
+    runs/<variant>-<world>-<stage>-seed<seed>-<timestamp>/
+        config.json        every setting, package versions, git commit, device
+        episodes.csv       a row an episode
+        tb/                TensorBoard events (tensorboardX: needs neither torch nor TensorFlow)
+        params.msgpack     the online params, the export (see checkpoint.load_params)
+        checkpoint/        the full training state for exact resume
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime
+import json
+import subprocess
+from importlib import metadata
+from pathlib import Path
+
+import jax
+
+from jax_mario.checkpoint import CheckpointError, atomic_write
+from jax_mario.config import Config
+
+CSV_COLUMNS = ("episode", "agent_steps", "wall_seconds", "reward", "max_x_pos", "flag_get", "length",
+               "epsilon", "mean_loss", "steps_per_s")
+PACKAGES = ("jax", "jaxlib", "flax", "optax", "gymnasium", "gym-super-mario-bros", "nes-py", "numpy")
+
+
+def default_run_dir(config: Config, root: str = "runs") -> Path:
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path(root) / f"{config.variant}-{config.world}-{config.stage}-seed{config.seed}-{stamp}"
+
+
+def device_description() -> str:
+    d = jax.devices()[0]
+    return f"{d.platform}:{getattr(d, 'device_kind', d.platform)}"
+
+
+def git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                             text=True, timeout=5)
+        return out.stdout.strip() or None if out.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def versions() -> dict:
+    found = {}
+    for name in PACKAGES:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            found[name] = None
+    return found
+
+
+def write_config(run_dir: Path, config: Config) -> None:
+    """config.json: the settings, the package versions, the git commit and the device."""
+    record = {"config": config.to_dict(), "versions": versions(), "git_commit": git_commit(),
+              "device": device_description()}
+    atomic_write(Path(run_dir) / "config.json", json.dumps(record, indent=2).encode())
+
+
+def read_config(run_dir: Path) -> Config:
+    """The Config a run was started with, from its config.json."""
+    path = Path(run_dir) / "config.json"
+    if not path.exists():
+        raise CheckpointError(f"{path}: no such file (is {run_dir} a run directory?)")
+    try:
+        return Config.from_dict(json.loads(path.read_text())["config"])
+    except (ValueError, KeyError, TypeError) as e:
+        raise CheckpointError(f"{path}: not a run's config ({e})") from None
+
+
+class EpisodeLog:
+    """episodes.csv, one flushed row an episode; on resume cut back to the checkpoint's rows."""
+
+    def __init__(self, run_dir: Path, keep_rows: int | None = None):
+        self.path = Path(run_dir) / "episodes.csv"
+        if keep_rows is None or not self.path.exists():
+            with open(self.path, "w", newline="") as f:
+                csv.writer(f).writerow(CSV_COLUMNS)
+        else:
+            lines = self.path.read_text().splitlines(keepends=True)[: keep_rows + 1]
+            atomic_write(self.path, "".join(lines).encode())
+        self._file = open(self.path, "a", newline="")
+        self._writer = csv.writer(self._file)
+
+    def write(self, row: dict) -> None:
+        self._writer.writerow([row[c] for c in CSV_COLUMNS])
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def read_episodes(run_dir: Path) -> dict:
+    """episodes.csv as columns of floats."""
+    path = Path(run_dir) / "episodes.csv"
+    if not path.exists():
+        raise CheckpointError(f"{path}: no such file (is {run_dir} a run directory?)")
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {c: [float(r[c]) for r in rows] for c in CSV_COLUMNS}

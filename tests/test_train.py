@@ -1,0 +1,234 @@
+"""The training program on the real emulator: run directory, export, exact resume, faults."""
+
+import csv
+import json
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import imageio.v3 as iio
+import jax
+import numpy as np
+import pytest
+from PIL import Image, ImageSequence
+
+from jax_mario.checkpoint import CheckpointError, load_checkpoint, load_params
+from jax_mario.cli import evaluate_main, plot_main, train_main
+from jax_mario.learner import create_state
+from jax_mario.networks import QNetwork
+from jax_mario.plot import trailing_mean
+from jax_mario.replay import ReplayBuffer
+from jax_mario.rundir import CSV_COLUMNS
+
+ROOT = Path(__file__).resolve().parents[1]
+# Small and quick: a 300-transition buffer, episodes cut after 8 steps without progress.
+SMALL = ["--buffer-size", "300", "--stall-steps", "8", "--train-every", "2", "--target-every", "50",
+         "--no-progress", "--seed", "1"]
+TIMING_COLUMNS = {"wall_seconds", "steps_per_s"}
+
+
+def train(run_dir, *flags) -> int:
+    return train_main([*SMALL, "--run-dir", str(run_dir), *flags])
+
+
+def rows(run_dir):
+    with open(Path(run_dir) / "episodes.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def learner_and_replay(run_dir, variant="ddqn", buffer=300):
+    state = create_state(jax.random.key(0), 5, variant=variant, target_every=50)
+    replay = ReplayBuffer(buffer, (4, 84, 84), 0)
+    return load_checkpoint(run_dir, state, replay), replay
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """One real run of 200 agent steps for each variant."""
+    out = {}
+    for variant in ("dqn", "dqn-target", "ddqn"):
+        d = tmp_path_factory.mktemp("runs") / variant
+        assert train(d, "--variant", variant, "--total-steps", "200", "--checkpoint-every", "100") == 0
+        out[variant] = d
+    return out
+
+
+@pytest.mark.parametrize("variant", ["dqn", "dqn-target", "ddqn"])
+def test_a_run_writes_every_file(runs, variant):
+    d = runs[variant]
+    record = json.loads((d / "config.json").read_text())
+    assert record["config"]["variant"] == variant and record["config"]["buffer_size"] == 300
+    assert record["versions"]["nes-py"] == "9.0.1" and record["versions"]["gym-super-mario-bros"] == "9.1.0"
+    assert record["device"].startswith("cpu") and "git_commit" in record
+
+    episodes = rows(d)
+    assert list(episodes[0]) == list(CSV_COLUMNS) and len(episodes) >= 2
+    steps = [int(r["agent_steps"]) for r in episodes]
+    assert steps == sorted(steps) and steps[-1] <= 200
+    assert sum(int(r["length"]) for r in episodes) == steps[-1]
+    assert all(np.isfinite(float(r["mean_loss"])) for r in episodes[1:])  # learning began in episode 1 or 2
+
+    events = list((d / "tb").glob("events.out.tfevents.*"))
+    assert events and events[0].stat().st_size > 100
+
+    assert (d / "checkpoint" / "latest").read_text() == "step-0000000200"
+    loaded, replay = learner_and_replay(d, variant)
+    assert loaded["step"] == 200 and len(replay) == 200
+    assert loaded["progress"]["steps"] == 200 and int(loaded["learner"].step) == loaded["progress"]["updates"] > 0
+
+    # The export loads back into the network and reproduces the trained Q-values.
+    params = load_params(d / "params.msgpack")
+    obs = replay.obs[:8]
+    np.testing.assert_array_equal(QNetwork(5).apply(params, obs), QNetwork(5).apply(loaded["learner"].params, obs))
+
+
+def test_resume_equals_one_go(tmp_path):
+    one, split = tmp_path / "one", tmp_path / "split"
+    assert train(one, "--total-steps", "240", "--checkpoint-every", "1000") == 0
+    assert train(split, "--total-steps", "120", "--checkpoint-every", "1000") == 0
+    mid, _ = learner_and_replay(split)
+    assert mid["progress"]["actions"], "the checkpoint should fall inside an episode"
+    assert train_main(["--resume", str(split), "--total-steps", "240", "--no-progress"]) == 0
+
+    a, b = rows(one), rows(split)
+    assert len(a) == len(b) >= 3
+    for ra, rb in zip(a, b):
+        assert {k: v for k, v in ra.items() if k not in TIMING_COLUMNS} == \
+            {k: v for k, v in rb.items() if k not in TIMING_COLUMNS}
+    assert (one / "params.msgpack").read_bytes() == (split / "params.msgpack").read_bytes()
+    la, _ = learner_and_replay(one)
+    lb, _ = learner_and_replay(split)
+    leaves_a, leaves_b = jax.tree.leaves(la["learner"]), jax.tree.leaves(lb["learner"])
+    assert len(leaves_a) == len(leaves_b) > 20
+    assert all(np.array_equal(x, y) for x, y in zip(leaves_a, leaves_b))  # target params and Adam moments too
+
+
+def test_sigint_stops_with_a_checkpoint(tmp_path):
+    d = tmp_path / "run"
+    cmd = [sys.executable, str(ROOT / "bin" / "train.py"), *SMALL, "--run-dir", str(d), "--total-steps", "100000"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not ((d / "episodes.csv").exists() and len(rows(d)) >= 1):
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert f"--resume {d}" in err
+    loaded, _ = learner_and_replay(d)
+    assert 0 < loaded["step"] < 100000
+
+
+def test_nonfinite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, capsys):
+    # Adam moves every weight by about lr per update: lr 1e38 overflows the Q-values at once.
+    d = tmp_path / "run"
+    assert train(d, "--lr", "1e38", "--total-steps", "400", "--checkpoint-every", "20") == 1
+    assert "NaN or infinite" in capsys.readouterr().err
+    assert (d / "checkpoint" / "latest").read_text() == "step-0000000020"
+    loaded, _ = learner_and_replay(d)
+    assert loaded["progress"]["updates"] == 0
+
+
+def snapshot(d):
+    return {p: p.read_bytes() for p in sorted(Path(d).rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("damage, message", [
+    ("truncate", "learner.msgpack: not a msgpack file, or truncated"),
+    ("garbage", "learner.msgpack: not a msgpack file, or truncated"),
+    ("actions", r"Dense_1/kernel has shape \(512, 5\), but .* needs \(512, 7\) \(another action count"),
+    ("latest", "no checkpoint found"),
+    ("replay", "replay_obs.npy: not an npy file, or truncated"),
+])
+def test_bad_checkpoints_are_refused_and_nothing_is_overwritten(runs, tmp_path, capsys, damage, message):
+    d = tmp_path / "run"
+    shutil.copytree(runs["ddqn"], d)
+    folder = d / "checkpoint" / "step-0000000200"
+    if damage == "truncate":
+        data = (folder / "learner.msgpack").read_bytes()
+        (folder / "learner.msgpack").write_bytes(data[: len(data) // 2])
+    elif damage == "garbage":
+        (folder / "learner.msgpack").write_bytes(b"not msgpack at all")
+    elif damage == "actions":
+        record = json.loads((d / "config.json").read_text())
+        record["config"]["actions"] = "simple"  # 7 actions against a 5-action checkpoint
+        (d / "config.json").write_text(json.dumps(record))
+    elif damage == "latest":
+        (d / "checkpoint" / "latest").unlink()
+    elif damage == "replay":
+        (folder / "replay_obs.npy").write_bytes((folder / "replay_obs.npy").read_bytes()[:1000])
+    before = snapshot(d)
+    assert train_main(["--resume", str(d), "--total-steps", "400", "--no-progress"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("error: ") and re.search(message, err), err
+    assert snapshot(d) == before
+
+
+def test_bad_params_files(runs, tmp_path):
+    good = runs["ddqn"] / "params.msgpack"
+    (tmp_path / "half.msgpack").write_bytes(good.read_bytes()[:5000])
+    (tmp_path / "text.msgpack").write_text("hello")
+    with pytest.raises(CheckpointError, match="half.msgpack: not a msgpack file, or truncated"):
+        load_params(tmp_path / "half.msgpack")
+    with pytest.raises(CheckpointError, match="text.msgpack"):
+        load_params(tmp_path / "text.msgpack")
+    with pytest.raises(CheckpointError, match="params are for 5 actions, but the action set has 7"):
+        load_params(good, 7)
+    with pytest.raises(CheckpointError, match="no such file"):
+        load_params(tmp_path / "missing.msgpack")
+    assert evaluate_main([str(tmp_path / "half.msgpack")]) == 1
+
+
+@pytest.mark.parametrize("argv", [
+    ["--world", "9"], ["--variant", "double"], ["--lr", "-1"], ["--batch-size", "0"],
+    ["--gamma", "1.5"], ["--buffer-size", "16"], ["--total-steps", "ten"],
+])
+def test_invalid_flags_exit_2(argv, tmp_path):
+    with pytest.raises(SystemExit) as e:
+        train_main([*argv, "--run-dir", str(tmp_path / "x")])
+    assert e.value.code == 2
+    assert not (tmp_path / "x").exists()
+
+
+def test_resume_takes_only_budget_flags(runs):
+    with pytest.raises(SystemExit) as e:
+        train_main(["--resume", str(runs["ddqn"]), "--lr", "0.1"])
+    assert e.value.code == 2
+
+
+def test_evaluate_records_a_gif(runs, tmp_path, capsys):
+    gif = tmp_path / "agent.gif"
+    assert evaluate_main([str(runs["ddqn"]), "--episodes", "1", "--epsilon", "0.02", "--stall-steps", "20",
+                          "--record", str(gif), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    frames = iio.imread(gif)
+    assert frames.shape[1:3] == (240, 256) and len(frames) > 5  # full resolution
+    # Every third emulator frame, 50 ms each: real time. (Pillow merges repeated frames, adding
+    # up their durations, so the total duration is what to count.)
+    with Image.open(gif) as im:
+        total_ms = sum(f.info["duration"] for f in ImageSequence.Iterator(im))
+    emulator_frames = result["per_episode"][0]["length"] * 4 + 1
+    assert total_ms == pytest.approx(emulator_frames / 3 * 50, abs=100)
+    assert result["episodes"] == 1 and 0 < result["mean_max_x_pos"] < 3300
+
+
+def test_random_policy_evaluation(capsys):
+    assert evaluate_main(["--random", "--episodes", "2", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["policy"] == "random" and len(result["per_episode"]) == 2
+    assert result["mean_max_x_pos"] > 40  # it moved
+
+
+def test_plot_writes_figure_1(runs, tmp_path):
+    png = tmp_path / "figure1.png"
+    assert plot_main([str(runs["dqn"]), str(runs["ddqn"]), "-o", str(png), "--window", "2"]) == 0
+    image = iio.imread(png)
+    assert image.ndim == 3 and image.shape[1] > 1000 and image.std() > 5
+
+
+def test_trailing_mean():
+    np.testing.assert_allclose(trailing_mean([2, 4, 6, 8], 2), [2, 3, 5, 7])
+    np.testing.assert_allclose(trailing_mean([1, 0, 0, 1], 10), [1, 0.5, 1 / 3, 0.5])
