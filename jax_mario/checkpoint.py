@@ -24,7 +24,7 @@ from flax import serialization, traverse_util
 from jax_mario.networks import init_params
 
 FORMAT = 1
-REPLAY_ARRAYS = ("obs", "action", "reward", "next_obs", "done")
+REPLAY_ARRAYS = ("obs", "action", "reward", "next_obs", "done", "horizon")
 
 
 class CheckpointError(Exception):

@@ -99,8 +99,8 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     from jax_mario import rundir
     from jax_mario.checkpoint import load_params
-    from jax_mario.env import make_env
     from jax_mario.evaluate import Recorder, evaluate
+    from jax_mario.train import make_environment
 
     try:
         config, params_path = Config(), None
@@ -113,8 +113,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         changes = {k: getattr(args, k) for k in ("world", "stage", "actions", "stall_steps")
                    if getattr(args, k) is not None}
         config = config.replace(**changes)
-        env = make_env(config.world, config.stage, config.actions, config.reward, config.frame_skip,
-                       config.frame_stack, config.stall_steps, render_mode="rgb_array" if args.record else None)
+        env = make_environment(config, render_mode="rgb_array" if args.record else None)
         params = None if args.random else load_params(params_path, int(env.action_space.n))
     except ValueError as e:
         parser.error(str(e))

@@ -15,7 +15,7 @@ from jax_mario.env import ACTION_SETS, REWARDS, STAGES, WORLDS
 from jax_mario.exploration import SCHEDULES
 from jax_mario.learner import VARIANTS
 
-ENVIRONMENTS = ("mario",)
+ENVIRONMENTS = ("mario", "corridor")
 
 
 def _opt(default, help: str, choices=None, type=None):
@@ -29,7 +29,8 @@ class Config:
     # -- what to learn ------------------------------------------------------------------
     variant: str = _opt("ddqn", "dqn: no target network (Algorithm 1); dqn-target: Nature DQN, what the "
                         "paper's code ran as DDQN; ddqn: double DQN of van Hasselt et al.", VARIANTS)
-    env: str = _opt("mario", "environment", ENVIRONMENTS)
+    env: str = _opt("mario", "environment: Super Mario Bros, or the small pixel corridor that CI learns",
+                    ENVIRONMENTS)
     world: int = _opt(1, "world, 1-8", tuple(WORLDS))
     stage: int = _opt(1, "stage, 1-4", tuple(STAGES))
     actions: str = _opt("paper", "action set (paper: Stay Still, Move Right, Jump, Jump Right, High Jump)",
@@ -50,6 +51,7 @@ class Config:
     batch_size: int = _opt(32, "transitions per update")
     target_every: int = _opt(5000, "copy the online params to the target params every C updates")
     train_every: int = _opt(1, "agent steps per update (the paper: 1, an update after every step)")
+    n_step: int = _opt(1, "n-step returns: sum n rewards, bootstrap with gamma ** n (the paper: 1)")
     learning_starts: int = _opt(32, "learn once the buffer holds this many transitions, and at least "
                                 "one batch (the paper: one batch)")
     # -- exploration ---------------------------------------------------------------------------
@@ -72,7 +74,7 @@ class Config:
             if choices is not None and value not in choices:
                 shown = f"{choices[0]}..{choices[-1]}" if isinstance(choices[0], int) else ", ".join(choices)
                 raise ValueError(f"invalid --{_flag(f.name)} {value!r}: valid choices are {shown}")
-        for name in ("frame_skip", "frame_stack", "episodes", "batch_size", "target_every", "train_every",
+        for name in ("frame_skip", "frame_stack", "episodes", "batch_size", "target_every", "train_every", "n_step",
                      "buffer_size", "checkpoint_every", "epsilon_steps"):
             _require(name, getattr(self, name) >= 1, "must be >= 1")
         for name in ("stall_steps", "total_steps"):

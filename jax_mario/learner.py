@@ -32,13 +32,18 @@ VARIANTS = ("dqn", "dqn-target", "ddqn")
 
 
 class Batch(NamedTuple):
-    """A batch of transitions (s, a, r, s', done): uint8 stacks, int32 actions, float32 rest."""
+    """A batch of transitions (s, a, r, s', done, n): uint8 stacks, int32 actions, float32 rewards and done.
+
+    ``horizon`` is how many rewards ``reward`` sums (n-step returns): the bootstrap is
+    discounted by gamma ** horizon. One-step transitions have horizon 1.
+    """
 
     obs: jax.Array
     action: jax.Array
     reward: jax.Array
     next_obs: jax.Array
     done: jax.Array
+    horizon: jax.Array
 
 
 class LearnerState(train_state.TrainState):
@@ -109,7 +114,8 @@ def td_targets(state: LearnerState, batch: Batch) -> jax.Array:
     next_q_target = state.apply_fn(evaluator, batch.next_obs)
     double = state.variant == "ddqn"
     next_q_online = state.apply_fn(online, batch.next_obs) if double else next_q_target
-    y = bootstrap_target(next_q_online, next_q_target, batch.reward, batch.done, state.gamma, double)
+    gamma = state.gamma ** batch.horizon
+    y = bootstrap_target(next_q_online, next_q_target, batch.reward, batch.done, gamma, double)
     return jax.lax.stop_gradient(y)
 
 

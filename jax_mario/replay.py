@@ -9,6 +9,7 @@ paper's code did: 30,000 transitions take 1.7 GB instead of 6.8 GB.
 from __future__ import annotations
 
 import os
+from collections import deque
 
 import numpy as np
 
@@ -31,8 +32,8 @@ def available_memory() -> int | None:
 
 
 def transition_bytes(obs_shape: tuple[int, ...]) -> int:
-    """Bytes one stored transition takes: two uint8 stacks, int32 action, float32 reward and done."""
-    return 2 * int(np.prod(obs_shape)) + 4 + 4 + 4
+    """Bytes one stored transition takes: two uint8 stacks, int32 action and horizon, float32 reward and done."""
+    return 2 * int(np.prod(obs_shape)) + 4 * 4
 
 
 class ReplayBuffer:
@@ -53,6 +54,7 @@ class ReplayBuffer:
         self.action = np.zeros(capacity, np.int32)
         self.reward = np.zeros(capacity, np.float32)
         self.done = np.zeros(capacity, np.float32)
+        self.horizon = np.zeros(capacity, np.int32)
         self.index = 0  # where the next transition goes
         self.size = 0  # how many are stored
         self.rng = np.random.default_rng(seed)
@@ -60,16 +62,17 @@ class ReplayBuffer:
     @property
     def nbytes(self) -> int:
         """Bytes the arrays take once written (numpy reserves them lazily)."""
-        return sum(a.nbytes for a in (self.obs, self.next_obs, self.action, self.reward, self.done))
+        return sum(a.nbytes for a in (self.obs, self.next_obs, self.action, self.reward, self.done, self.horizon))
 
     def __len__(self) -> int:
         return self.size
 
-    def add(self, obs, action: int, reward: float, next_obs, done: bool) -> None:
+    def add(self, obs, action: int, reward: float, next_obs, done: bool, horizon: int = 1) -> None:
         """Store one transition, overwriting the oldest when full.
 
         ``done`` should be True only when the episode terminated (death or flag): a
-        truncated episode's next state still has a value to bootstrap from.
+        truncated episode's next state still has a value to bootstrap from. ``horizon``
+        is how many rewards ``reward`` sums (see :class:`NStepWindow`).
         """
         i = self.index
         self.obs[i] = obs
@@ -77,6 +80,7 @@ class ReplayBuffer:
         self.reward[i] = reward
         self.next_obs[i] = next_obs
         self.done[i] = done
+        self.horizon[i] = horizon
         self.index = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
@@ -91,4 +95,38 @@ class ReplayBuffer:
     def sample(self, batch_size: int) -> Batch:
         """A batch of transitions, the same indices for every array."""
         idx = self.sample_indices(batch_size)
-        return Batch(self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx], self.done[idx])
+        return Batch(self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx], self.done[idx],
+                     self.horizon[idx])
+
+
+class NStepWindow:
+    """Turns one-step transitions into n-step ones before they are stored (Sutton and Barto, ch. 7).
+
+    The transition from s_t is stored once s_{t+n} is known, with reward
+    r_t + g r_{t+1} + ... + g^(n-1) r_{t+n-1} and horizon n; the learner discounts its
+    bootstrap by g^n. At the end of an episode the last, shorter windows are flushed
+    with their own horizons. With n = 1 transitions pass through unchanged.
+    """
+
+    def __init__(self, n: int, gamma: float):
+        if n < 1:
+            raise ValueError(f"invalid n-step {n}: must be >= 1")
+        self.n, self.gamma = n, gamma
+        self.items: deque = deque()
+
+    def push(self, obs, action: int, reward: float, next_obs, terminated: bool, truncated: bool) -> list[tuple]:
+        """Add one step; return the transitions (obs, action, reward, next_obs, done, horizon) now complete."""
+        self.items.append((obs, action, reward))
+        out = []
+        if len(self.items) == self.n:
+            out.append(self._emit(next_obs, terminated))
+        if terminated or truncated:
+            while self.items:
+                out.append(self._emit(next_obs, terminated))
+        return out
+
+    def _emit(self, next_obs, done: bool) -> tuple:
+        horizon = len(self.items)
+        ret = sum(self.gamma**k * r for k, (_, _, r) in enumerate(self.items))
+        obs, action, _ = self.items.popleft()
+        return obs, action, ret, next_obs, done, horizon

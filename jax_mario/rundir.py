@@ -24,8 +24,8 @@ import jax
 from jax_mario.checkpoint import CheckpointError, atomic_write
 from jax_mario.config import Config
 
-CSV_COLUMNS = ("episode", "agent_steps", "wall_seconds", "reward", "max_x_pos", "flag_get", "length",
-               "epsilon", "mean_loss", "steps_per_s")
+CSV_COLUMNS = ("episode", "agent_steps", "wall_seconds", "reward", "max_x_pos", "end_x_pos", "flag_get", "length",
+               "epsilon", "mean_loss", "mean_q", "mean_abs_td", "steps_per_s")
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "gymnasium", "gym-super-mario-bros", "nes-py", "numpy")
 
 

@@ -27,10 +27,11 @@ from tqdm import tqdm
 
 from jax_mario import checkpoint, rundir
 from jax_mario.config import Config
+from jax_mario.corridor import Corridor
 from jax_mario.env import make_env
 from jax_mario.exploration import make_policy, make_schedule
 from jax_mario.learner import create_state, update
-from jax_mario.replay import ReplayBuffer
+from jax_mario.replay import NStepWindow, ReplayBuffer
 
 METRICS = ("loss", "q_mean", "td_abs")
 
@@ -58,12 +59,12 @@ class Progress:
     episode_wall: float = 0.0
 
 
-def make_environment(config: Config):
-    """The environment a config names."""
-    if config.env == "mario":
-        return make_env(config.world, config.stage, config.actions, config.reward, config.frame_skip,
-                        config.frame_stack, config.stall_steps)
-    raise ValueError(f"unknown environment {config.env!r}")
+def make_environment(config: Config, render_mode: str | None = None):
+    """The environment a config names: Mario as the paper plays it, or the CI corridor."""
+    if config.env == "corridor":
+        return Corridor(frame_stack=config.frame_stack, render_mode=render_mode)
+    return make_env(config.world, config.stage, config.actions, config.reward, config.frame_skip,
+                    config.frame_stack, config.stall_steps, render_mode)
 
 
 def epsilon_at(config: Config, schedule, p: Progress) -> float:
@@ -85,6 +86,7 @@ class Trainer:
         self.act = make_policy(self.learner.apply_fn)
         self.schedule = make_schedule(config.epsilon_schedule, config.epsilon_start, config.epsilon_end,
                                       config.epsilon_decay, config.epsilon_steps)
+        self.window = NStepWindow(config.n_step, config.gamma)
         self.p = Progress()
         self.obs, _ = self.env.reset(seed=config.seed)
         if resume:
@@ -104,10 +106,13 @@ class Trainer:
         self.learner = loaded["learner"]
         self.p = Progress(**loaded["progress"])
         # Replay the episode under way: the emulator is deterministic, so this rebuilds
-        # its exact state, stack and reward trackers included.
+        # its exact state (stack and reward trackers included) and the n-step window,
+        # whose finished transitions are in the replay buffer already.
         self.obs, _ = self.env.reset(seed=self.config.seed)
         for a in self.p.actions:
-            self.obs, *_ = self.env.step(a)
+            next_obs, reward, *_ = self.env.step(a)
+            self.window.push(self.obs, a, reward, next_obs, False, False)
+            self.obs = next_obs
         saved = loaded["arrays"].get("obs")
         if saved is not None and not np.array_equal(saved, self.obs):
             raise checkpoint.CheckpointError(
@@ -145,7 +150,8 @@ class Trainer:
         action = int(self.act(self.learner.params, self.obs[None], epsilon, key)[0])
         next_obs, reward, terminated, truncated, info = self.env.step(action)
         # Only a real end (death, flag) stops bootstrapping; a truncated state still has a value.
-        self.replay.add(self.obs, action, reward, next_obs, terminated)
+        for transition in self.window.push(self.obs, action, reward, next_obs, terminated, truncated):
+            self.replay.add(*transition)
         p.steps += 1
         p.actions.append(action)
         p.reward += reward
@@ -156,9 +162,9 @@ class Trainer:
             p.updates += 1
         self.obs = next_obs
         if terminated or truncated:
-            self._end_episode(bool(info["flag_get"]), epsilon)
+            self._end_episode(info, epsilon)
 
-    def _end_episode(self, flag: bool, epsilon: float) -> None:
+    def _end_episode(self, info: dict, epsilon: float) -> None:
         c, p = self.config, self.p
         if not self._finite():
             self._nonfinite = True
@@ -167,16 +173,17 @@ class Trainer:
         seconds = now - p.episode_wall
         means = np.mean(p.metrics, axis=0) if p.metrics else [float("nan")] * len(METRICS)
         p.episodes += 1
+        flag = bool(info["flag_get"])
         row = {"episode": p.episodes, "agent_steps": p.steps, "wall_seconds": round(now, 3),
-               "reward": p.reward, "max_x_pos": p.max_x, "flag_get": int(flag), "length": len(p.actions),
-               "epsilon": epsilon, "mean_loss": float(means[0]),
+               "reward": p.reward, "max_x_pos": p.max_x, "end_x_pos": int(info["x_pos"]), "flag_get": int(flag),
+               "length": len(p.actions), "epsilon": epsilon, "mean_loss": float(means[0]),
+               "mean_q": float(means[1]), "mean_abs_td": float(means[2]),
                "steps_per_s": round(len(p.actions) / max(seconds, 1e-9), 2)}
         self.log.write(row)
         p.csv_rows += 1
-        for name in ("reward", "max_x_pos", "flag_get", "length", "epsilon", "mean_loss", "steps_per_s"):
-            self.tb.add_scalar(f"episode/{name}", row[name], p.steps)
-        self.tb.add_scalar("episode/mean_q", float(means[1]), p.steps)
-        self.tb.add_scalar("episode/mean_abs_td", float(means[2]), p.steps)
+        for name in rundir.CSV_COLUMNS[3:]:
+            if math.isfinite(row[name]):  # no loss before learning starts
+                self.tb.add_scalar(f"episode/{name}", row[name], p.steps)
         p.recent_rewards = (p.recent_rewards + [p.reward])[-100:]
         p.recent_wins = (p.recent_wins + [int(flag)])[-100:]
         p.actions, p.reward, p.max_x, p.metrics, p.episode_wall = [], 0.0, 0, [], now

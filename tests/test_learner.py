@@ -129,6 +129,7 @@ def fixed_batch(seed=0, B=32):
         reward=jnp.asarray(r.normal(size=B).astype(np.float32)),
         next_obs=jnp.asarray(r.integers(0, 256, (B, 4, 84, 84), dtype=np.uint8)),
         done=jnp.asarray((r.random(B) < 0.1).astype(np.float32)),
+        horizon=jnp.ones(B, jnp.int32),
     )
 
 
@@ -194,3 +195,12 @@ def test_update_is_pure():
 def test_unknown_variant():
     with pytest.raises(ValueError, match="'dqn', 'dqn-target', 'ddqn'"):
         create_state(jax.random.key(0), 5, variant="double")
+
+
+def test_n_step_horizon_discounts_the_bootstrap():
+    state = create_state(jax.random.key(0), 5, variant="dqn-target")
+    batch = fixed_batch(seed=2)._replace(horizon=jnp.full(32, 3, jnp.int32), done=jnp.zeros(32))
+    _, m = update(state, batch)
+    q = QNetwork(5).apply(state.params, batch.obs)[jnp.arange(32), batch.action]
+    y = batch.reward + 0.9**3 * QNetwork(5).apply(state.target_params, batch.next_obs).max(-1)
+    assert float(m["td_abs"]) == pytest.approx(float(jnp.abs(y - q).mean()), rel=1e-5)

@@ -62,3 +62,31 @@ def test_memory_is_reported_and_checked():
     assert filled(capacity=5).nbytes == 5 * transition_bytes(SHAPE)
     with pytest.raises(MemoryError, match="lower --buffer-size"):
         ReplayBuffer(10**9, (4, 84, 84), 0)
+
+
+def test_n_step_window_by_hand():
+    from jax_mario.replay import NStepWindow
+
+    w = NStepWindow(3, 0.5)
+    assert w.push("s0", 0, 1.0, "s1", False, False) == []
+    assert w.push("s1", 1, 2.0, "s2", False, False) == []
+    # s0: 1 + 0.5 * 2 + 0.25 * 4 = 3, bootstrapping from s3 with gamma ** 3
+    assert w.push("s2", 2, 4.0, "s3", False, False) == [("s0", 0, 3.0, "s3", False, 3)]
+    # the episode ends at s4: the window flushes with shorter horizons, all done
+    assert w.push("s3", 3, 8.0, "s4", True, False) == [
+        ("s1", 1, 2.0 + 2.0 + 2.0, "s4", True, 3),
+        ("s2", 2, 4.0 + 4.0, "s4", True, 2),
+        ("s3", 3, 8.0, "s4", True, 1),
+    ]
+    assert not w.items
+    # a truncated episode flushes too but keeps bootstrapping
+    w.push("t0", 0, 1.0, "t1", False, False)
+    assert w.push("t1", 1, 1.0, "t2", False, True) == [("t0", 0, 1.5, "t2", False, 2), ("t1", 1, 1.0, "t2", False, 1)]
+
+
+def test_one_step_window_passes_through():
+    from jax_mario.replay import NStepWindow
+
+    w = NStepWindow(1, 0.9)
+    assert w.push("s0", 4, -2.5, "s1", False, False) == [("s0", 4, -2.5, "s1", False, 1)]
+    assert w.push("s1", 0, 15.0, "s2", True, False) == [("s1", 0, 15.0, "s2", True, 1)]

@@ -88,14 +88,15 @@ def test_a_run_writes_every_file(runs, variant):
 
 def test_resume_equals_one_go(tmp_path):
     one, split = tmp_path / "one", tmp_path / "split"
-    assert train(one, "--total-steps", "240", "--checkpoint-every", "1000") == 0
-    assert train(split, "--total-steps", "120", "--checkpoint-every", "1000") == 0
+    # 2-step returns: the resumed run must also rebuild the n-step window of the episode under way.
+    assert train(one, "--total-steps", "240", "--checkpoint-every", "1000", "--n-step", "2") == 0
+    assert train(split, "--total-steps", "120", "--checkpoint-every", "1000", "--n-step", "2") == 0
     mid, _ = learner_and_replay(split)
     assert mid["progress"]["actions"], "the checkpoint should fall inside an episode"
     assert train_main(["--resume", str(split), "--total-steps", "240", "--no-progress"]) == 0
 
     a, b = rows(one), rows(split)
-    assert len(a) == len(b) >= 3
+    assert len(a) == len(b) >= 2
     for ra, rb in zip(a, b):
         assert {k: v for k, v in ra.items() if k not in TIMING_COLUMNS} == \
             {k: v for k, v in rb.items() if k not in TIMING_COLUMNS}

@@ -1,0 +1,43 @@
+"""It learns: each variant, through the training program, solves the pixel corridor.
+
+The corridor (jax_mario.corridor) has the same (4, 84, 84) uint8 observations as Mario
+and an exactly known optimum (return 1); a myopic policy takes the 0.1 bait next to
+the start and a random walk scores about 0.3. The same Config, CNN, replay and loop as
+`bin/train.py --env corridor`, 1,000 agent steps, a fixed seed.
+"""
+
+import pytest
+
+from jax_mario.checkpoint import load_params
+from jax_mario.config import Config
+from jax_mario.corridor import BAIT, OPTIMAL_RETURN
+from jax_mario.evaluate import evaluate
+from jax_mario.train import Trainer, make_environment
+
+STEPS = 1000
+
+
+def corridor_config(variant, run_dir) -> Config:
+    return Config(env="corridor", variant=variant, total_steps=STEPS, buffer_size=5000, learning_starts=200,
+                  target_every=100, epsilon_schedule="linear", epsilon_steps=STEPS // 2, epsilon_end=0.05,
+                  seed=0, run_dir=str(run_dir), checkpoint_every=10**6)
+
+
+@pytest.fixture(scope="module")
+def random_return():
+    return evaluate(make_environment(Config(env="corridor")), None, episodes=300, seed=0)["mean_reward"]
+
+
+def test_the_corridor_defeats_random_and_myopic_play(random_return):
+    assert random_return < 0.5 * OPTIMAL_RETURN
+    assert BAIT < 0.5 * OPTIMAL_RETURN
+
+
+@pytest.mark.parametrize("variant", ["dqn", "dqn-target", "ddqn"])
+def test_each_variant_learns_the_corridor(variant, tmp_path, random_return):
+    config = corridor_config(variant, tmp_path / variant)
+    assert Trainer(config, tmp_path / variant, progress_bar=False).run() == 0
+    params = load_params(tmp_path / variant / "params.msgpack", num_actions=2)
+    # The corridor is deterministic: one greedy episode is the greedy return.
+    greedy = evaluate(make_environment(config), params, episodes=1, epsilon=0.0)["mean_reward"]
+    assert greedy >= 0.9 * OPTIMAL_RETURN, (greedy, random_return)
