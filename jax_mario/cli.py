@@ -69,6 +69,9 @@ def train_main(argv: list[str] | None = None) -> int:
         trainer = Trainer(config, run_dir, resume=resume is not None, progress_bar=progress_bar)
     except (CheckpointError, MemoryError) as e:
         return _fail(str(e))
+    replay = trainer.replay
+    print(f"replay buffer: {replay.capacity:,} transitions, {replay.nbytes / 1e9:.2f} GB of preallocated arrays",
+          file=sys.stderr)
     return trainer.run()
 
 
@@ -85,9 +88,13 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stage", type=int, choices=range(1, 5), help="stage (default: the run's, or 1)")
     parser.add_argument("--actions", help="action set of a bare params file (default: paper)")
     parser.add_argument("--stall-steps", type=int, help="end an episode when x_pos has not grown for N steps")
+    parser.add_argument("--trace", metavar="FILE.csv", help="write every step's x_pos, action and Q-values "
+                        "(draw it with bin/plot.py --trace)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the exploration draws (default 0)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     args = parser.parse_args(argv)
+    if args.trace and args.random:
+        parser.error("--trace needs params: the random policy has no Q-values")
     if (args.source is None) == (not args.random):
         parser.error("give PARAMS_OR_RUN_DIR, or --random (not both)")
     if args.episodes < 1 or not 0 <= args.epsilon <= 1:
@@ -122,11 +129,16 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     recorder = Recorder(args.record) if args.record else None
     log = (lambda m: print(m, file=sys.stderr))
+    trace = [] if args.trace else None
     try:
-        result = evaluate(env, params, args.episodes, args.epsilon, args.seed, recorder, progress=log)
+        result = evaluate(env, params, args.episodes, args.epsilon, args.seed, recorder, progress=log, trace=trace)
     finally:
         if recorder is not None:
             recorder.close()
+    if trace is not None:
+        from jax_mario.diagnostics import write_trace
+
+        write_trace(Path(args.trace), trace, env.get_action_meanings())
     result.update(world=config.world, stage=config.stage, source=args.source, record=args.record)
     if args.json:
         print(json.dumps(result))
@@ -143,25 +155,67 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
 
 def plot_main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="plot.py", description="The paper's Figure 1 from runs: reward and win percentage "
-                    "as moving averages over episodes, one line a variant.")
-    parser.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories")
-    parser.add_argument("-o", "--output", default="figure1.png", help="image to write (default figure1.png)")
-    parser.add_argument("--window", type=int, default=500, help="moving-average window in episodes (default 500)")
+    parser = Parser(prog="plot.py", description="The paper's Figure 1 from runs (reward and win percentage "
+                    "as moving averages over episodes, one line a variant), or a run's diagnostics.")
+    parser.add_argument("paths", nargs="+", metavar="RUN_DIR", help="run directories (a trace CSV for --trace)")
+    parser.add_argument("-o", "--output", default=None, help="image to write (.png, .pdf, .svg)")
+    parser.add_argument("--window", type=int, default=None,
+                        help="moving-average window in episodes (default 500 for Figure 1, 50 for --curves)")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--deaths", action="store_true", help="death map: where episodes end, over training, "
+                      "under a strip of the level (made once by a search on the emulator, then cached)")
+    mode.add_argument("--curves", action="store_true", help="loss, |TD error|, mean Q, epsilon, max x_pos "
+                      "over agent steps")
+    mode.add_argument("--trace", action="store_true", help="Q-values and actions along an episode, from "
+                      "bin/evaluate.py --trace FILE.csv")
     args = parser.parse_args(argv)
-    if args.window < 1:
+    name = "deaths" if args.deaths else "curves" if args.curves else "trace" if args.trace else "figure1"
+    output = Path(args.output or f"{name}.png")
+    if args.window is not None and args.window < 1:
         parser.error("--window must be >= 1")
-    if Path(args.output).suffix.lower() not in (".png", ".pdf", ".svg"):
-        parser.error(f"cannot write {args.output}: valid formats are .png, .pdf, .svg")
-
-    from jax_mario.plot import figure1
+    if output.suffix.lower() not in (".png", ".pdf", ".svg"):
+        parser.error(f"cannot write {output}: valid formats are .png, .pdf, .svg")
+    if name != "figure1" and len(args.paths) != 1:
+        parser.error(f"--{name} takes one path")
 
     try:
-        curves = figure1([Path(r) for r in args.runs], Path(args.output), args.window)
+        if name == "figure1":
+            from jax_mario.plot import figure1
+
+            window = args.window or 500
+            for variant, c in figure1([Path(r) for r in args.paths], output, window).items():
+                print(f"{variant}: {c['runs']} run(s), {c['episodes']} episodes, last {window}: reward "
+                      f"{c['reward'][-1]:.0f}, wins {c['win_percent'][-1]:.1f} %")
+        else:
+            message = _diagnose(name, Path(args.paths[0]), output, args.window)
+            if message is not None:
+                return _fail(message)
     except CheckpointError as e:
         return _fail(str(e))
-    for variant, c in curves.items():
-        print(f"{variant}: {c['runs']} run(s), {c['episodes']} episodes, last {args.window}: reward "
-              f"{c['reward'][-1]:.0f}, wins {c['win_percent'][-1]:.1f} %")
-    print(f"wrote {args.output}")
+    print(f"wrote {output}")
     return 0
+
+
+def _diagnose(name: str, path: Path, output: Path, window: int | None) -> str | None:
+    """Draw one of plot.py's diagnostics; return an error message, or None."""
+    from jax_mario import diagnostics
+
+    if name == "trace":
+        if not path.is_file():
+            return f"{path}: no such trace file (write one with bin/evaluate.py --trace)"
+        summary = diagnostics.policy_trace(path, output)
+        print(f"{summary['steps']} steps; share of actions: {summary['action_share']}")
+    elif name == "curves":
+        diagnostics.training_curves(path, output, window or 50)
+    else:
+        from jax_mario.levelmap import cached_level_strip
+        from jax_mario.rundir import read_config
+
+        config, strip = read_config(path), None
+        if config.env == "mario":
+            log = (lambda m: print(m, file=sys.stderr))
+            strip = cached_level_strip(config.world, config.stage, path.parent / ".level-cache", log)
+        summary = diagnostics.death_map(path, output, strip)
+        print(f"{summary['episodes']} episodes, {summary['flags']} flags; most common end x_pos "
+              f"(32-px bins, episodes): {summary['most_common_end_x']}")
+    return None

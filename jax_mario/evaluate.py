@@ -59,13 +59,16 @@ class Recorder:
 
 
 def evaluate(env, params=None, episodes: int = 10, epsilon: float = 0.0, seed: int = 0,
-             recorder: Recorder | None = None, progress=None) -> dict:
+             recorder: Recorder | None = None, progress=None, trace: list | None = None) -> dict:
     """Play ``episodes`` episodes: epsilon-greedy on ``params``, or uniformly random if None.
 
-    Returns the summary and, per episode, reward, max x_pos, flag and length.
+    Returns the summary and, per episode, reward, max x_pos, flag and length. With a
+    ``trace`` list (and params), every step appends its x_pos, action, Q-values and
+    whether the action was off the greedy one.
     """
     n = int(env.action_space.n)
     act = make_policy(q_network(n).apply) if params is not None else None
+    q_values = jax.jit(q_network(n).apply) if trace is not None and params is not None else None
     key, rng = jax.random.key(seed), np.random.default_rng(seed)
     rows = []
     t = 0
@@ -79,6 +82,10 @@ def evaluate(env, params=None, episodes: int = 10, epsilon: float = 0.0, seed: i
                 action = int(rng.integers(n))
             else:
                 action = int(act(params, obs[None], epsilon, jax.random.fold_in(key, t))[0])
+            if q_values is not None:
+                q = np.asarray(q_values(params, obs[None])[0])
+                trace.append({"episode": episode + 1, "step": length, "x_pos": int(info["x_pos"]),
+                              "action": action, "explored": int(action != int(q.argmax())), "q": q.tolist()})
             obs, r, terminated, truncated, info = env.step(action)
             if recorder is not None:
                 recorder.add(env.frames)

@@ -1,0 +1,122 @@
+"""Why does it (not) learn? Pictures of a run beyond the paper's Figure 1.
+
+- :func:`death_map`: where along the level episodes end, over training, drawn under a
+  strip of the level's screens;
+- :func:`training_curves`: loss, mean |TD error|, mean Q, epsilon and max x_pos over agent steps;
+- :func:`policy_trace`: along one played episode, each action's Q-value and the greedy
+  policy's choice, from a trace written by ``bin/evaluate.py --trace``.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from jax_mario.plot import trailing_mean
+from jax_mario.rundir import read_config, read_episodes
+
+TRACE_COLUMNS = ("episode", "step", "x_pos", "action", "explored")
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: int = 20) -> dict:
+    """Where episodes end (end_x_pos), in ``bins`` groups of episodes over training, under the level."""
+    plt = _pyplot()
+    ep = read_episodes(run_dir)
+    end_x, flag = np.asarray(ep["end_x_pos"]), np.asarray(ep["flag_get"], bool)
+    width = max(int(end_x.max(initial=0)) + 64, strip.shape[1] if strip is not None else 0)
+    x_edges = np.arange(0, width + 32, 32)
+    groups = np.array_split(np.arange(len(end_x)), min(bins, max(1, len(end_x))))
+    heat = np.stack([np.histogram(end_x[g], x_edges)[0] / max(1, len(g)) for g in groups])
+
+    rows = 3 if strip is not None else 2
+    ratios = [1.2, 3, 1.2][-rows:]
+    fig, axes = plt.subplots(rows, 1, figsize=(14, 2.2 * sum(ratios)), sharex=True,
+                             gridspec_kw={"height_ratios": ratios}, constrained_layout=True)
+    axes = list(axes)
+    if strip is not None:
+        axes[0].imshow(strip, extent=(0, strip.shape[1], 0, strip.shape[0]), aspect="auto")
+        axes[0].set(yticks=[], title=f"{read_config(run_dir).variant}: where episodes end")
+        axes.pop(0)
+    last = groups[-1][-1] + 1 if len(groups[-1]) else 0
+    axes[0].imshow(heat, aspect="auto", origin="lower", cmap="magma",
+                   extent=(0, x_edges[-1], 0, last))
+    axes[0].set(ylabel="episode", title=None if strip is not None else "where episodes end")
+    axes[1].hist(end_x[~flag], x_edges, color="tab:red", label="died or stalled")
+    if flag.any():
+        axes[1].hist(end_x[flag], x_edges, color="tab:green", label="flag")
+    axes[1].set(xlabel="x_pos where the episode ended", ylabel="episodes", xlim=(0, x_edges[-1]))
+    axes[1].legend()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    counts = np.histogram(end_x[~flag], x_edges)[0]
+    top = np.argsort(counts)[::-1][:5]
+    return {"episodes": len(end_x), "flags": int(flag.sum()),
+            "most_common_end_x": [(int(x_edges[i]), int(counts[i])) for i in top if counts[i]]}
+
+
+def training_curves(run_dir: Path, out: Path, window: int = 50) -> None:
+    """Loss, mean |TD error|, mean Q, epsilon and max x_pos against agent steps (moving averages)."""
+    plt = _pyplot()
+    ep = read_episodes(run_dir)
+    steps = np.asarray(ep["agent_steps"])
+    panels = (("mean_loss", "Huber loss"), ("mean_abs_td", "mean |TD error|"), ("mean_q", "mean Q(s, a)"),
+              ("max_x_pos", "max x_pos"), ("epsilon", "epsilon"))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 11), sharex=True, constrained_layout=True)
+    for ax, (column, label) in zip(axes, panels):
+        y = np.asarray(ep[column], float)
+        ok = np.isfinite(y)
+        if ok.any():
+            ax.plot(steps[ok], y[ok], ".", ms=2, alpha=0.3, color="gray")
+            ax.plot(steps[ok], trailing_mean(y[ok], window), color="tab:blue")
+        ax.set(ylabel=label)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"{read_config(run_dir).variant}: training, moving average over {window} episodes")
+    axes[-1].set(xlabel="agent steps")
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+
+
+def write_trace(path: Path, rows: list[dict], action_names: list[str]) -> None:
+    """A per-step CSV: episode, step, x_pos, action, explored, then one Q-value column per action."""
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([*TRACE_COLUMNS, *(f"q_{name}" for name in action_names)])
+        for r in rows:
+            w.writerow([r[c] for c in TRACE_COLUMNS] + [f"{q:.4f}" for q in r["q"]])
+
+
+def policy_trace(trace_csv: Path, out: Path) -> dict:
+    """Q-values of every action along the first episode of a trace, and the actions taken."""
+    plt = _pyplot()
+    with open(trace_csv, newline="") as f:
+        rows = list(csv.DictReader(f))
+    names = [c[2:] for c in rows[0] if c.startswith("q_")]
+    first = [r for r in rows if r["episode"] == rows[0]["episode"]]
+    q = np.array([[float(r[f"q_{n}"]) for n in names] for r in first])
+    steps = np.arange(len(first))
+    actions = np.array([int(r["action"]) for r in rows])
+    fig, (top, mid, bottom) = plt.subplots(3, 1, figsize=(12, 9), constrained_layout=True,
+                                           gridspec_kw={"height_ratios": [3, 1, 1.5]})
+    for i, n in enumerate(names):
+        top.plot(steps, q[:, i], label=n)
+    top.set(ylabel="Q(s, a)", title="Q-values along the first episode")
+    top.legend(ncol=len(names), fontsize=8)
+    mid.plot(steps, [int(r["x_pos"]) for r in first], color="black")
+    mid.set(ylabel="x_pos", xlabel="agent step")
+    share = np.bincount(actions, minlength=len(names)) / len(actions)
+    bottom.bar(names, 100 * share)
+    bottom.set(ylabel="% of steps", title=f"actions taken over {len(rows)} steps")
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return {"steps": len(rows), "action_share": dict(zip(names, share.round(3).tolist()))}
