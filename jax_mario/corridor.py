@@ -74,3 +74,6 @@ class Corridor(gym.Env):
 
     def render(self):
         return self.frames[-1] if self.render_mode == "rgb_array" else None
+
+    def get_action_meanings(self) -> list[str]:
+        return list(ACTIONS)
