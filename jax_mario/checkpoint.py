@@ -24,7 +24,6 @@ from flax import serialization, traverse_util
 from jax_mario.networks import init_params
 
 FORMAT = 1
-REPLAY_ARRAYS = ("obs", "action", "reward", "next_obs", "done", "horizon")
 
 
 class CheckpointError(Exception):
@@ -130,16 +129,15 @@ def save_checkpoint(run_dir: Path, step: int, learner, replay, progress: dict, a
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     atomic_write(tmp / "learner.msgpack", serialization.to_bytes(learner))
-    n = replay.size
-    named = {f"replay_{key}": getattr(replay, key)[:n] for key in REPLAY_ARRAYS}
+    replay_arrays, replay_meta = replay.state()
+    named = {f"replay_{key}": value for key, value in replay_arrays.items()}
     named.update({f"array_{key}": value for key, value in arrays.items()})
     for stem, array in named.items():
         with open(tmp / f"{stem}.npy", "wb") as f:
             np.save(f, array, allow_pickle=False)
             f.flush()
             os.fsync(f.fileno())
-    replay_meta = {"capacity": replay.capacity, "size": n, "index": replay.index,
-                   "rng": replay.rng.bit_generator.state}
+    replay_meta["arrays"] = sorted(replay_arrays)
     meta = {"format": FORMAT, "step": step, "replay": replay_meta, "progress": progress, "arrays": sorted(arrays)}
     atomic_write(tmp / "progress.json", json.dumps(meta).encode())
     final = root / name
@@ -154,7 +152,7 @@ def save_checkpoint(run_dir: Path, step: int, learner, replay, progress: dict, a
 
 
 def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
-    """Restore the newest checkpoint into ``replay`` (in place); return the rest.
+    """Restore the newest checkpoint into ``replay`` (in place, through its ``load_state``); return the rest.
 
     Returns ``{"learner": LearnerState, "progress": dict, "step": int, "arrays": dict}``. Raises
     CheckpointError naming the file when anything is missing, truncated or mismatched.
@@ -178,20 +176,11 @@ def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
     check_like(learner_path, learner_template, restored, "the learner state of this config")
     learner = serialization.from_state_dict(learner_template, restored)
 
-    if rmeta["capacity"] != replay.capacity:
-        raise CheckpointError(f"{meta_path}: replay capacity {rmeta['capacity']}, the config has {replay.capacity}")
-    n = rmeta["size"]
-    for key in REPLAY_ARRAYS:
-        path = folder / f"replay_{key}.npy"
-        target = getattr(replay, key)
-        array = _load_npy(path)
-        if array.shape != (n, *target.shape[1:]) or array.dtype != target.dtype:
-            raise CheckpointError(
-                f"{path}: holds {array.dtype}{list(array.shape)}, expected {target.dtype}{[n, *target.shape[1:]]}"
-            )
-        target[:n] = array
-    replay.size, replay.index = n, rmeta["index"]
-    replay.rng.bit_generator.state = rmeta["rng"]
+    replay_arrays = {key: _load_npy(folder / f"replay_{key}.npy") for key in rmeta.get("arrays", [])}
+    try:
+        replay.load_state(replay_arrays, rmeta)
+    except (ValueError, KeyError) as e:
+        raise CheckpointError(f"{folder}: the replay buffer does not match: {e}") from None
     arrays = {key: _load_npy(folder / f"array_{key}.npy") for key in meta.get("arrays", [])}
     return {"learner": learner, "progress": progress, "step": step, "arrays": arrays}
 

@@ -16,6 +16,7 @@ from jax_mario.exploration import SCHEDULES
 from jax_mario.learner import VARIANTS
 
 ENVIRONMENTS = ("mario", "corridor")
+REPLAYS = ("auto", "stacks", "frames")
 
 
 def _opt(default, help: str, choices=None, type=None):
@@ -62,7 +63,9 @@ class Config:
     epsilon_decay: float = _opt(0.99, "per-update factor of the paper's schedule")
     epsilon_steps: int = _opt(100_000, "agent steps of the linear schedule")
     # -- replay ----------------------------------------------------------------------------------
-    buffer_size: int = _opt(30_000, "replay capacity in transitions (30,000 take 1.7 GB)")
+    buffer_size: int = _opt(30_000, "replay capacity in transitions (30,000 take 1.7 GB as stacks)")
+    replay: str = _opt("auto", "stacks: state and next state stored whole (the paper); frames: each frame "
+                       "once, 7.5x leaner; auto: frames above 100,000 transitions", REPLAYS)
     # -- the run ---------------------------------------------------------------------------------
     run_dir: str | None = _opt(None, "where to write the run (default runs/<variant>-<world>-<stage>-"
                                "seed<seed>-<timestamp>)", type=str)

@@ -1,9 +1,14 @@
-"""Experience replay as the paper built it (section 3.4).
+"""Experience replay as the paper built it (section 3.4), and n-step transitions.
 
 Separate preallocated arrays for state, action, reward, next state and done, a ring
 index that overwrites the oldest entry once full, and the same uniformly drawn
 indices for every array. Observations are stored as uint8, not float32 as the
-paper's code did: 30,000 transitions take 1.7 GB instead of 6.8 GB.
+paper's code did: 30,000 transitions take 1.7 GB instead of 6.8 GB. For large buffers
+:class:`jax_mario.frame_replay.FrameReplayBuffer` stores each frame once instead.
+
+Both buffers are fed an episode at a time: :meth:`begin_episode` with the reset
+observation, then :meth:`record` after every agent step; an :class:`NStepWindow` inside
+turns the steps into (n-step) transitions. ``add`` stores a finished transition directly.
 """
 
 from __future__ import annotations
@@ -36,67 +41,12 @@ def transition_bytes(obs_shape: tuple[int, ...]) -> int:
     return 2 * int(np.prod(obs_shape)) + 4 * 4
 
 
-class ReplayBuffer:
-    """A ring buffer of transitions in preallocated numpy arrays, sampled on the host."""
-
-    def __init__(self, capacity: int, obs_shape: tuple[int, ...], seed: int):
-        if capacity < 1:
-            raise ValueError(f"invalid replay capacity {capacity}: must be >= 1")
-        self.capacity, self.obs_shape = capacity, tuple(obs_shape)
-        need, free = capacity * transition_bytes(self.obs_shape), available_memory()
-        if free is not None and need > free:
-            raise MemoryError(
-                f"a replay buffer of {capacity:,} transitions needs {need / 1e9:.2f} GB "
-                f"but only {free / 1e9:.2f} GB is available: lower --buffer-size"
-            )
-        self.obs = np.zeros((capacity, *self.obs_shape), np.uint8)
-        self.next_obs = np.zeros((capacity, *self.obs_shape), np.uint8)
-        self.action = np.zeros(capacity, np.int32)
-        self.reward = np.zeros(capacity, np.float32)
-        self.done = np.zeros(capacity, np.float32)
-        self.horizon = np.zeros(capacity, np.int32)
-        self.index = 0  # where the next transition goes
-        self.size = 0  # how many are stored
-        self.rng = np.random.default_rng(seed)
-
-    @property
-    def nbytes(self) -> int:
-        """Bytes the arrays take once written (numpy reserves them lazily)."""
-        return sum(a.nbytes for a in (self.obs, self.next_obs, self.action, self.reward, self.done, self.horizon))
-
-    def __len__(self) -> int:
-        return self.size
-
-    def add(self, obs, action: int, reward: float, next_obs, done: bool, horizon: int = 1) -> None:
-        """Store one transition, overwriting the oldest when full.
-
-        ``done`` should be True only when the episode terminated (death or flag): a
-        truncated episode's next state still has a value to bootstrap from. ``horizon``
-        is how many rewards ``reward`` sums (see :class:`NStepWindow`).
-        """
-        i = self.index
-        self.obs[i] = obs
-        self.action[i] = action
-        self.reward[i] = reward
-        self.next_obs[i] = next_obs
-        self.done[i] = done
-        self.horizon[i] = horizon
-        self.index = (i + 1) % self.capacity
-        self.size = min(self.size + 1, self.capacity)
-
-    def sample_indices(self, batch_size: int) -> np.ndarray:
-        """``batch_size`` indices drawn uniformly, with replacement, from the filled part."""
-        if batch_size > self.size:
-            raise ValueError(
-                f"cannot sample a batch of {batch_size} from a replay buffer holding {self.size} transitions"
-            )
-        return self.rng.integers(0, self.size, size=batch_size)
-
-    def sample(self, batch_size: int) -> Batch:
-        """A batch of transitions, the same indices for every array."""
-        idx = self.sample_indices(batch_size)
-        return Batch(self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx], self.done[idx],
-                     self.horizon[idx])
+def check_memory(need: int, what: str) -> None:
+    """Fail before allocating, rather than swap, when the machine cannot hold ``need`` bytes."""
+    free = available_memory()
+    if free is not None and need > free:
+        raise MemoryError(f"{what} needs {need / 1e9:.2f} GB but only {free / 1e9:.2f} GB is available: "
+                          "lower --buffer-size")
 
 
 class NStepWindow:
@@ -105,7 +55,8 @@ class NStepWindow:
     The transition from s_t is stored once s_{t+n} is known, with reward
     r_t + g r_{t+1} + ... + g^(n-1) r_{t+n-1} and horizon n; the learner discounts its
     bootstrap by g^n. At the end of an episode the last, shorter windows are flushed
-    with their own horizons. With n = 1 transitions pass through unchanged.
+    with their own horizons. With n = 1 transitions pass through unchanged. States are
+    whatever the caller pushes: observation arrays, or frame indices.
     """
 
     def __init__(self, n: int, gamma: float):
@@ -130,3 +81,126 @@ class NStepWindow:
         ret = sum(self.gamma**k * r for k, (_, _, r) in enumerate(self.items))
         obs, action, _ = self.items.popleft()
         return obs, action, ret, next_obs, done, horizon
+
+
+class Ring:
+    """What both buffers share: a ring of transitions, uniform sampling, the n-step window."""
+
+    #: names of the per-transition arrays, in the order of ``add``'s arguments after the states
+    SCALARS = (("action", np.int32), ("reward", np.float32), ("done", np.float32), ("horizon", np.int32))
+
+    def __init__(self, capacity: int, obs_shape: tuple[int, ...], seed: int, n_step: int, gamma: float):
+        if capacity < 1:
+            raise ValueError(f"invalid replay capacity {capacity}: must be >= 1")
+        self.capacity, self.obs_shape = capacity, tuple(obs_shape)
+        for name, dtype in self.SCALARS:
+            setattr(self, name, np.zeros(capacity, dtype))
+        self.index = 0  # where the next transition goes
+        self.size = 0  # how many are stored
+        self.rng = np.random.default_rng(seed)
+        self.window = NStepWindow(n_step, gamma)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def _advance(self) -> int:
+        i = self.index
+        self.index = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+        return i
+
+    def _put_scalars(self, i: int, action, reward, done, horizon) -> None:
+        self.action[i], self.reward[i], self.done[i], self.horizon[i] = action, reward, done, horizon
+
+    def sample_indices(self, batch_size: int) -> np.ndarray:
+        """``batch_size`` indices drawn uniformly, with replacement, from the filled part."""
+        if batch_size > self.size:
+            raise ValueError(
+                f"cannot sample a batch of {batch_size} from a replay buffer holding {self.size} transitions"
+            )
+        return self.rng.integers(0, self.size, size=batch_size)
+
+    def _ring_meta(self) -> dict:
+        return {"kind": type(self).__name__, "capacity": self.capacity, "size": self.size, "index": self.index,
+                "rng": self.rng.bit_generator.state}
+
+    def _load_ring(self, arrays: dict, meta: dict) -> None:
+        if meta.get("kind") != type(self).__name__ or meta["capacity"] != self.capacity:
+            raise ValueError(f"holds a {meta.get('kind')} of {meta.get('capacity')} transitions, the config "
+                             f"asks for a {type(self).__name__} of {self.capacity}")
+        n = meta["size"]
+        for name, dtype in self.SCALARS:
+            _copy_in(self, name, arrays, n)
+        self.size, self.index = n, meta["index"]
+        self.rng.bit_generator.state = meta["rng"]
+
+
+def _copy_in(buffer, name: str, arrays: dict, n: int) -> None:
+    """Restore ``buffer.<name>[:n]`` from ``arrays[name]``, checking its shape and dtype."""
+    target, array = getattr(buffer, name), arrays[name]
+    if array.shape != (n, *target.shape[1:]) or array.dtype != target.dtype:
+        raise ValueError(f"{name} holds {array.dtype}{list(array.shape)}, expected "
+                         f"{target.dtype}{[n, *target.shape[1:]]}")
+    target[:n] = array
+
+
+class ReplayBuffer(Ring):
+    """The paper's buffer: state and next state stored whole, as uint8 stacks."""
+
+    def __init__(self, capacity: int, obs_shape: tuple[int, ...], seed: int, n_step: int = 1,
+                 gamma: float = 0.9):
+        check_memory(capacity * transition_bytes(obs_shape), f"a replay buffer of {capacity:,} transitions")
+        super().__init__(capacity, obs_shape, seed, n_step, gamma)
+        self.obs = np.zeros((capacity, *self.obs_shape), np.uint8)
+        self.next_obs = np.zeros((capacity, *self.obs_shape), np.uint8)
+        self._current = None
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes the arrays take once written (numpy reserves them lazily)."""
+        return self.obs.nbytes + self.next_obs.nbytes + sum(getattr(self, n).nbytes for n, _ in self.SCALARS)
+
+    def add(self, obs, action: int, reward: float, next_obs, done: bool, horizon: int = 1) -> None:
+        """Store one transition, overwriting the oldest when full.
+
+        ``done`` should be True only when the episode terminated (death or flag): a
+        truncated episode's next state still has a value to bootstrap from. ``horizon``
+        is how many rewards ``reward`` sums (see :class:`NStepWindow`).
+        """
+        i = self._advance()
+        self.obs[i], self.next_obs[i] = obs, next_obs
+        self._put_scalars(i, action, reward, done, horizon)
+
+    def begin_episode(self, obs) -> None:
+        self._current = obs
+
+    def record(self, action: int, reward: float, next_obs, terminated: bool, truncated: bool) -> None:
+        """One agent step from the current state; stores the transitions it completes."""
+        for transition in self.window.push(self._current, action, reward, next_obs, terminated, truncated):
+            self.add(*transition)
+        self._current = next_obs
+
+    def sample(self, batch_size: int) -> Batch:
+        """A batch of transitions, the same indices for every array."""
+        idx = self.sample_indices(batch_size)
+        return Batch(self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx], self.done[idx],
+                     self.horizon[idx])
+
+    def state(self) -> tuple[dict, dict]:
+        """(arrays, JSON-able meta) from which :meth:`load_state` rebuilds this buffer exactly."""
+        n = self.size
+        arrays = {name: getattr(self, name)[:n] for name in ("obs", "next_obs", *(s for s, _ in self.SCALARS))}
+        items = list(self.window.items)
+        arrays["window_obs"] = np.array([o for o, _, _ in items], np.uint8).reshape(-1, *self.obs_shape)
+        arrays["current"] = np.asarray(self._current, np.uint8).reshape(self.obs_shape)
+        meta = {**self._ring_meta(), "window": [[int(a), float(r)] for _, a, r in items]}
+        return arrays, meta
+
+    def load_state(self, arrays: dict, meta: dict) -> None:
+        self._load_ring(arrays, meta)
+        for name in ("obs", "next_obs"):
+            _copy_in(self, name, arrays, meta["size"])
+        self.window.items = deque(
+            (o, a, r) for o, (a, r) in zip(arrays["window_obs"], meta["window"])
+        )
+        self._current = arrays["current"]

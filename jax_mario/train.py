@@ -31,7 +31,8 @@ from jax_mario.corridor import Corridor
 from jax_mario.env import make_env
 from jax_mario.exploration import make_policy, make_schedule
 from jax_mario.learner import create_state, update
-from jax_mario.replay import NStepWindow, ReplayBuffer
+from jax_mario.frame_replay import FrameReplayBuffer
+from jax_mario.replay import ReplayBuffer
 
 METRICS = ("loss", "q_mean", "td_abs")
 
@@ -67,6 +68,15 @@ def make_environment(config: Config, render_mode: str | None = None):
                     config.frame_stack, config.stall_steps, render_mode)
 
 
+def make_replay(config: Config, obs_shape: tuple[int, ...]):
+    """The replay buffer a config names; ``auto`` stores frames once above 100,000 transitions."""
+    kind = config.replay
+    if kind == "auto":
+        kind = "frames" if config.buffer_size > 100_000 else "stacks"
+    cls = FrameReplayBuffer if kind == "frames" else ReplayBuffer
+    return cls(config.buffer_size, obs_shape, config.seed, config.n_step, config.gamma)
+
+
 def epsilon_at(config: Config, schedule, p: Progress) -> float:
     """The paper's schedule counts learning updates; the linear one counts agent steps."""
     return schedule(p.updates if config.epsilon_schedule == "paper" else p.steps)
@@ -82,13 +92,13 @@ class Trainer:
         init_key, self.act_key = jax.random.split(key)
         self.learner = create_state(init_key, int(self.env.action_space.n), config.variant, config.lr,
                                     config.gamma, config.target_every, config.huber_delta)
-        self.replay = ReplayBuffer(config.buffer_size, self.env.observation_space.shape, config.seed)
+        self.replay = make_replay(config, self.env.observation_space.shape)
         self.act = make_policy(self.learner.apply_fn)
         self.schedule = make_schedule(config.epsilon_schedule, config.epsilon_start, config.epsilon_end,
                                       config.epsilon_decay, config.epsilon_steps)
-        self.window = NStepWindow(config.n_step, config.gamma)
         self.p = Progress()
         self.obs, _ = self.env.reset(seed=config.seed)
+        self.replay.begin_episode(self.obs)
         if resume:
             self._restore()
         else:
@@ -106,13 +116,11 @@ class Trainer:
         self.learner = loaded["learner"]
         self.p = Progress(**loaded["progress"])
         # Replay the episode under way: the emulator is deterministic, so this rebuilds
-        # its exact state (stack and reward trackers included) and the n-step window,
-        # whose finished transitions are in the replay buffer already.
+        # its exact state, stack and reward trackers included. (The replay buffer, its
+        # n-step window included, came back from the checkpoint.)
         self.obs, _ = self.env.reset(seed=self.config.seed)
         for a in self.p.actions:
-            next_obs, reward, *_ = self.env.step(a)
-            self.window.push(self.obs, a, reward, next_obs, False, False)
-            self.obs = next_obs
+            self.obs, *_ = self.env.step(a)
         saved = loaded["arrays"].get("obs")
         if saved is not None and not np.array_equal(saved, self.obs):
             raise checkpoint.CheckpointError(
@@ -150,8 +158,7 @@ class Trainer:
         action = int(self.act(self.learner.params, self.obs[None], epsilon, key)[0])
         next_obs, reward, terminated, truncated, info = self.env.step(action)
         # Only a real end (death, flag) stops bootstrapping; a truncated state still has a value.
-        for transition in self.window.push(self.obs, action, reward, next_obs, terminated, truncated):
-            self.replay.add(*transition)
+        self.replay.record(action, reward, next_obs, terminated, truncated)
         p.steps += 1
         p.actions.append(action)
         p.reward += reward
@@ -188,6 +195,7 @@ class Trainer:
         p.recent_wins = (p.recent_wins + [int(flag)])[-100:]
         p.actions, p.reward, p.max_x, p.metrics, p.episode_wall = [], 0.0, 0, [], now
         self.obs, _ = self.env.reset()
+        self.replay.begin_episode(self.obs)
 
     def _on_signal(self, signum, frame) -> None:
         self.stop_signal = signal.Signals(signum).name

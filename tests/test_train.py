@@ -21,6 +21,7 @@ from jax_mario.cli import evaluate_main, plot_main, train_main
 from jax_mario.learner import create_state
 from jax_mario.networks import QNetwork
 from jax_mario.plot import trailing_mean
+from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.replay import ReplayBuffer
 from jax_mario.rundir import CSV_COLUMNS
 
@@ -40,9 +41,9 @@ def rows(run_dir):
         return list(csv.DictReader(f))
 
 
-def learner_and_replay(run_dir, variant="ddqn", buffer=300):
+def learner_and_replay(run_dir, variant="ddqn", buffer=300, replay="stacks"):
     state = create_state(jax.random.key(0), 5, variant=variant, target_every=50)
-    replay = ReplayBuffer(buffer, (4, 84, 84), 0)
+    replay = (FrameReplayBuffer if replay == "frames" else ReplayBuffer)(buffer, (4, 84, 84), 0)
     return load_checkpoint(run_dir, state, replay), replay
 
 
@@ -86,12 +87,14 @@ def test_a_run_writes_every_file(runs, variant):
     np.testing.assert_array_equal(QNetwork(5).apply(params, obs), QNetwork(5).apply(loaded["learner"].params, obs))
 
 
-def test_resume_equals_one_go(tmp_path):
+@pytest.mark.parametrize("replay", ["stacks", "frames"])
+def test_resume_equals_one_go(tmp_path, replay):
     one, split = tmp_path / "one", tmp_path / "split"
-    # 2-step returns: the resumed run must also rebuild the n-step window of the episode under way.
-    assert train(one, "--total-steps", "240", "--checkpoint-every", "1000", "--n-step", "2") == 0
-    assert train(split, "--total-steps", "120", "--checkpoint-every", "1000", "--n-step", "2") == 0
-    mid, _ = learner_and_replay(split)
+    # 2-step returns: the checkpoint must also carry the n-step window of the episode under way.
+    flags = ("--checkpoint-every", "1000", "--n-step", "2", "--replay", replay)
+    assert train(one, "--total-steps", "240", *flags) == 0
+    assert train(split, "--total-steps", "120", *flags) == 0
+    mid, _ = learner_and_replay(split, replay=replay)
     assert mid["progress"]["actions"], "the checkpoint should fall inside an episode"
     assert train_main(["--resume", str(split), "--total-steps", "240", "--no-progress"]) == 0
 
@@ -101,8 +104,8 @@ def test_resume_equals_one_go(tmp_path):
         assert {k: v for k, v in ra.items() if k not in TIMING_COLUMNS} == \
             {k: v for k, v in rb.items() if k not in TIMING_COLUMNS}
     assert (one / "params.msgpack").read_bytes() == (split / "params.msgpack").read_bytes()
-    la, _ = learner_and_replay(one)
-    lb, _ = learner_and_replay(split)
+    la, _ = learner_and_replay(one, replay=replay)
+    lb, _ = learner_and_replay(split, replay=replay)
     leaves_a, leaves_b = jax.tree.leaves(la["learner"]), jax.tree.leaves(lb["learner"])
     assert len(leaves_a) == len(leaves_b) > 20
     assert all(np.array_equal(x, y) for x, y in zip(leaves_a, leaves_b))  # target params and Adam moments too
