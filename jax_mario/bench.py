@@ -7,15 +7,14 @@ of each is kept (as ``timeit`` does): the ratio is what to read, not the absolut
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 
-from pathlib import Path
 
 import numpy as np
 
+from jax_mario import bench_throughput as throughput
 from jax_mario.cli import Parser
 from jax_mario.config import add_config_flags
 from jax_mario.env import make_env
@@ -123,73 +122,6 @@ def bench_env(
     return result
 
 
-# What bench.py learn changes from the paper's defaults to learn 1-1 within a CPU budget; every
-# one is a train.py flag, recorded in the run's config.json, and may be overridden on the command line.
-LEARN_SETTINGS = {
-    "n_step": 3,                   # 3-step returns carry the x-progress reward back faster
-    "train_every": 4,              # one update per 4 agent steps, as Mnih et al. (the paper: 1)
-    "epsilon_schedule": "linear",  # explore over the first 40 % of the budget instead of ~400 updates
-    "epsilon_end": 0.05,
-    "target_every": 500,           # updates, = 2,000 agent steps at train_every 4
-    "learning_starts": 2000,
-    "stall_steps": 100,            # end episodes stuck in front of a pipe after 100 steps
-}
-
-
-def bench_learn(overrides: dict, total_steps: int, eval_episodes: int, eval_epsilon: float,
-                record: str | None = None, progress=print) -> dict:
-    """Train on 1-1 for ``total_steps`` agent steps, then evaluate the trained params and the
-    random policy over the same number of episodes, in one process."""
-    from jax_mario.checkpoint import load_params
-    from jax_mario.config import Config
-    from jax_mario.evaluate import Recorder, evaluate
-    from jax_mario.rundir import default_run_dir
-    from jax_mario.train import Trainer, make_environment
-
-    settings = {**LEARN_SETTINGS, "epsilon_steps": int(0.4 * total_steps), **overrides,
-                "total_steps": total_steps, "episodes": 10**9}
-    config = Config(**settings)
-    run_dir = Path(config.run_dir) if config.run_dir else default_run_dir(config, root="runs/bench-learn")
-    config = config.replace(run_dir=str(run_dir))
-    progress(f"training {config.variant} for {total_steps} agent steps into {run_dir}")
-    start = time.perf_counter()
-    if Trainer(config, run_dir).run() != 0:
-        raise RuntimeError(f"training stopped early: see {run_dir}")
-    train_seconds = time.perf_counter() - start
-    env = make_environment(config,
-                           render_mode="rgb_array" if record else None)
-    recorder = Recorder(record) if record else None
-    params = load_params(run_dir / "params.msgpack", int(env.action_space.n))
-    trained = evaluate(env, params, eval_episodes, eval_epsilon, config.seed, recorder, progress=progress)
-    if recorder is not None:
-        recorder.close()
-    random = evaluate(make_environment(config), None, eval_episodes, seed=config.seed, progress=progress)
-    return {
-        "benchmark": "learn", "variant": config.variant, "total_steps": total_steps, "run_dir": str(run_dir),
-        "train_seconds": train_seconds, "agent_steps_per_s": total_steps / train_seconds,
-        "eval_episodes": eval_episodes, "eval_epsilon": eval_epsilon,
-        "trained": {k: trained[k] for k in ("mean_max_x_pos", "max_max_x_pos", "win_rate", "mean_reward")},
-        "random": {k: random[k] for k in ("mean_max_x_pos", "max_max_x_pos", "win_rate", "mean_reward")},
-        "trained_max_x": [r["max_x_pos"] for r in trained["per_episode"]],
-        "random_max_x": [r["max_x_pos"] for r in random["per_episode"]],
-        "ratio": trained["mean_max_x_pos"] / random["mean_max_x_pos"],
-        "settings": config.to_dict(),
-    }
-
-
-def _print_learn(res: dict) -> None:
-    t, r = res["trained"], res["random"]
-    print(f"learn benchmark: {res['variant']} on 1-1, {res['total_steps']} agent steps in "
-          f"{res['train_seconds'] / 60:.1f} min ({res['agent_steps_per_s']:.0f} agent steps/s), "
-          f"{res['eval_episodes']} evaluation episodes each")
-    print(f"  {'policy':<28} {'mean max x_pos':>15} {'best':>6} {'flag rate':>10} {'mean reward':>12}")
-    print(f"  {'trained, epsilon ' + str(res['eval_epsilon']):<28} {t['mean_max_x_pos']:>15.0f} "
-          f"{t['max_max_x_pos']:>6} {100 * t['win_rate']:>9.0f}% {t['mean_reward']:>12.1f}")
-    print(f"  {'random (reference)':<28} {r['mean_max_x_pos']:>15.0f} {r['max_max_x_pos']:>6} "
-          f"{100 * r['win_rate']:>9.0f}% {r['mean_reward']:>12.1f}")
-    print(f"  ratio trained / random, mean max x_pos: {res['ratio']:.2f}   (run: {res['run_dir']})")
-
-
 def _print_env(res: dict) -> None:
     print(f"env benchmark: {res['world']}-{res['stage']}, frame skip {res['frame_skip']}, "
           f"{res['agent_steps']} random agent steps ({res['frames']} frames), best of {res['rounds']} rounds")
@@ -203,13 +135,21 @@ def _print_env(res: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="bench.py", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="which", required=True, metavar="{env,learn}")
+    sub = parser.add_subparsers(dest="which", required=True, metavar="{env,actors,learner,learn}")
     p_env = sub.add_parser("env", help="emulator pipeline frames/s against the raw emulator")
     p_env.add_argument("--steps", type=int, default=1500, help="agent steps per round (default 1500)")
     p_env.add_argument("--rounds", type=int, default=3, help="alternating rounds (default 3)")
     p_env.add_argument("--seed", type=int, default=0)
     p_env.add_argument("--no-stock", action="store_true", help="skip the stock Gymnasium stack")
     p_env.add_argument("--json", action="store_true", help="print one JSON object")
+    p_actors = sub.add_parser("actors", help="N environments in parallel (threads, processes) against one")
+    p_actors.add_argument("--num-envs", type=int, default=2, help="environments (default 2)")
+    p_actors.add_argument("--steps", type=int, default=600, help="agent steps of each contender (default 600)")
+    p_actors.add_argument("--json", action="store_true", help="print one JSON object")
+    p_learner = sub.add_parser("learner", help="updates/s, replay sampling share, K updates per call")
+    p_learner.add_argument("--calls", type=int, default=20, help="updates per round at batch 32 (default 20)")
+    p_learner.add_argument("--updates-per-call", type=int, default=8, help="K for the scan figure (default 8)")
+    p_learner.add_argument("--json", action="store_true", help="print one JSON object")
     p_learn = sub.add_parser("learn", help="train on 1-1, then the trained policy against random")
     p_learn.add_argument("--eval-episodes", type=int, default=10, help="episodes for each policy (default 10)")
     p_learn.add_argument("--eval-epsilon", type=float, default=0.02,
@@ -224,15 +164,29 @@ def main(argv: list[str] | None = None) -> int:
         if args["steps"] < 1 or args["rounds"] < 1:
             parser.error("--steps and --rounds must be >= 1")
         res = bench_env(args["steps"], args["rounds"], args["seed"], stock=not args["no_stock"], progress=log)
+    elif which == "learner":
+        if args["calls"] < 1 or args["updates_per_call"] < 2:
+            parser.error("--calls must be >= 1 and --updates-per-call >= 2")
+        res = throughput.bench_learner(args["calls"], args["updates_per_call"], progress=log)
+    elif which == "actors":
+        if args["num_envs"] < 2 or args["steps"] < 10:
+            parser.error("--num-envs must be >= 2 and --steps >= 10")
+        res = throughput.bench_actors(args["num_envs"], args["steps"], progress=log)
     else:
         total = args.pop("total_steps", 150_000)
         episodes, epsilon, record = args.pop("eval_episodes"), args.pop("eval_epsilon"), args.pop("record")
         try:
+            from jax_mario.bench_learning import bench_learn
+
             res = bench_learn(args, total, episodes, epsilon, record, progress=log)
         except ValueError as e:
             parser.error(str(e))
     if as_json:
         print(json.dumps(res))
     else:
-        (_print_env if which == "env" else _print_learn)(res)
+        if which == "learn":
+            from jax_mario.bench_learning import print_learn as show
+        else:
+            show = {"env": _print_env, "learner": throughput.print_learner, "actors": throughput.print_actors}[which]
+        show(res)
     return 0

@@ -52,6 +52,8 @@ class Config:
     batch_size: int = _opt(32, "transitions per update")
     target_every: int = _opt(5000, "copy the online params to the target params every C updates")
     train_every: int = _opt(1, "agent steps per update (the paper: 1, an update after every step)")
+    updates_per_call: int = _opt(1, "K updates per jitted call (lax.scan): every K x train-every agent steps, "
+                                 "K batches at once; acting waits K steps for new params (the paper: 1)")
     n_step: int = _opt(1, "n-step returns: sum n rewards, bootstrap with gamma ** n (the paper: 1)")
     learning_starts: int = _opt(32, "learn once the buffer holds this many transitions, and at least "
                                 "one batch (the paper: one batch)")
@@ -78,6 +80,7 @@ class Config:
                 shown = f"{choices[0]}..{choices[-1]}" if isinstance(choices[0], int) else ", ".join(choices)
                 raise ValueError(f"invalid --{_flag(f.name)} {value!r}: valid choices are {shown}")
         for name in ("frame_skip", "frame_stack", "episodes", "batch_size", "target_every", "train_every", "n_step",
+                     "updates_per_call",
                      "buffer_size", "checkpoint_every", "epsilon_steps"):
             _require(name, getattr(self, name) >= 1, "must be >= 1")
         for name in ("stall_steps", "total_steps"):

@@ -148,3 +148,14 @@ def update(state: LearnerState, batch: Batch) -> tuple[LearnerState, dict]:
         "grad_norm": optax.tree.norm(grads),
     }
     return new, metrics
+
+
+@jax.jit
+def update_many(state: LearnerState, batches: Batch) -> tuple[LearnerState, dict]:
+    """K updates in one jitted call (``jax.lax.scan`` over batches stacked on a leading K axis).
+
+    The same K sequential :func:`update` steps, without K round trips of Python
+    dispatch; metrics come back stacked, one row per update. The loop is unrolled:
+    XLA:CPU runs the convolutions inside a rolled while loop about 12x slower.
+    """
+    return jax.lax.scan(update, state, batches, unroll=True)

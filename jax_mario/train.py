@@ -16,7 +16,6 @@ import math
 import signal
 import sys
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,7 +29,7 @@ from jax_mario.config import Config
 from jax_mario.corridor import Corridor
 from jax_mario.env import make_env
 from jax_mario.exploration import make_policy, make_schedule
-from jax_mario.learner import create_state, update
+from jax_mario.learner import Batch, create_state, update, update_many
 from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.replay import ReplayBuffer
 
@@ -56,7 +55,7 @@ class Progress:
     actions: list = field(default_factory=list)
     reward: float = 0.0
     max_x: int = 0
-    metrics: list = field(default_factory=list)  # (loss, q_mean, td_abs) per update
+    metrics: list = field(default_factory=list)  # (loss, q_mean, td_abs) per update, or per K updates
     episode_wall: float = 0.0
 
 
@@ -128,8 +127,12 @@ class Trainer:
                 "(another emulator version?)")
 
     def _finite(self) -> bool:
-        self.p.metrics = [list(map(float, m)) for m in jax.device_get(self.p.metrics)]
-        return all(math.isfinite(x) for m in self.p.metrics for x in m)
+        """Bring the episode's metrics to the host as rows of floats (one per update); all finite?"""
+        rows = []
+        for m in jax.device_get(self.p.metrics):
+            rows.extend(np.stack([np.atleast_1d(x) for x in m], axis=1).astype(float).tolist())
+        self.p.metrics = rows
+        return all(math.isfinite(x) for m in rows for x in m)
 
     def save(self) -> None:
         """Checkpoint and params export, unless the loss went non-finite since the last one."""
@@ -163,16 +166,21 @@ class Trainer:
         p.actions.append(action)
         p.reward += reward
         p.max_x = max(p.max_x, int(info["x_pos"]))
-        if len(self.replay) >= max(c.learning_starts, c.batch_size) and p.steps % c.train_every == 0:
-            self.learner, m = update(self.learner, self.replay.sample(c.batch_size))
-            p.metrics.append(tuple(m[k] for k in METRICS))
-            p.updates += 1
+        k = c.updates_per_call
+        if len(self.replay) >= max(c.learning_starts, c.batch_size) and p.steps % (c.train_every * k) == 0:
+            if k == 1:
+                self.learner, m = update(self.learner, self.replay.sample(c.batch_size))
+            else:
+                batches = [self.replay.sample(c.batch_size) for _ in range(k)]
+                self.learner, m = update_many(self.learner, Batch(*(np.stack(x) for x in zip(*batches))))
+            p.metrics.append(tuple(m[name] for name in METRICS))
+            p.updates += k
         self.obs = next_obs
         if terminated or truncated:
             self._end_episode(info, epsilon)
 
     def _end_episode(self, info: dict, epsilon: float) -> None:
-        c, p = self.config, self.p
+        p = self.p
         if not self._finite():
             self._nonfinite = True
             return

@@ -204,3 +204,19 @@ def test_n_step_horizon_discounts_the_bootstrap():
     q = QNetwork(5).apply(state.params, batch.obs)[jnp.arange(32), batch.action]
     y = batch.reward + 0.9**3 * QNetwork(5).apply(state.target_params, batch.next_obs).max(-1)
     assert float(m["td_abs"]) == pytest.approx(float(jnp.abs(y - q).mean()), rel=1e-5)
+
+
+def test_update_many_equals_sequential_updates():
+    from jax_mario.learner import update_many
+
+    state = create_state(jax.random.key(0), 5, variant="ddqn", target_every=2)
+    batches = [fixed_batch(seed=s) for s in range(3)]
+    s_seq, losses = state, []
+    for b in batches:
+        s_seq, m = update(s_seq, b)
+        losses.append(float(m["loss"]))
+    s_scan, m_scan = update_many(state, jax.tree.map(lambda *x: jnp.stack(x), *batches))
+    assert int(s_scan.step) == 3 and m_scan["loss"].shape == (3,)
+    np.testing.assert_allclose(m_scan["loss"], losses, rtol=1e-5)
+    for x, y in zip(jax.tree.leaves(s_seq), jax.tree.leaves(s_scan)):
+        np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-6)  # target copy at update 2 included

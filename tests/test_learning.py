@@ -41,3 +41,11 @@ def test_each_variant_learns_the_corridor(variant, tmp_path, random_return):
     # The corridor is deterministic: one greedy episode is the greedy return.
     greedy = evaluate(make_environment(config), params, episodes=1, epsilon=0.0)["mean_reward"]
     assert greedy >= 0.9 * OPTIMAL_RETURN, (greedy, random_return)
+
+
+def test_k_updates_per_call_still_learn(tmp_path):
+    """The scanned K-update path (--updates-per-call) learns the corridor too."""
+    config = corridor_config("ddqn", tmp_path / "k4").replace(updates_per_call=4)
+    assert Trainer(config, tmp_path / "k4", progress_bar=False).run() == 0
+    params = load_params(tmp_path / "k4" / "params.msgpack", num_actions=2)
+    assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN

@@ -1,0 +1,117 @@
+"""Several environments stepped in parallel: threads, or subprocess workers.
+
+nes-py's native frame advance releases the GIL, so N threads, each stepping its own
+environment, can use N cores; the alternative is one process per environment, which
+preprocesses inside the worker and hands back only the (4, 84, 84) stack through shared
+memory. ``bin/bench.py actors`` measures both against one environment.
+
+Both return, per step, the observations to act on next (an environment whose episode
+ended is reset at once) and the true next observations, which the replay buffer needs.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from concurrent.futures import ThreadPoolExecutor
+from multiprocessing import shared_memory
+
+import numpy as np
+
+KINDS = ("threads", "processes")
+
+
+def _step_one(env, action):
+    obs, reward, terminated, truncated, info = env.step(action)
+    reset_obs = env.reset()[0] if terminated or truncated else obs
+    return obs, reset_obs, reward, terminated, truncated, info
+
+
+class ThreadActors:
+    """N environments, each stepped by its own thread."""
+
+    def __init__(self, make_env, n: int):
+        self.envs = [make_env() for _ in range(n)]
+        self.pool = ThreadPoolExecutor(max_workers=n)
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        return np.stack([env.reset(seed=None if seed is None else seed + i)[0] for i, env in enumerate(self.envs)])
+
+    def step(self, actions):
+        """(next obs, obs to act on, rewards, terminated, truncated, infos), one entry per environment."""
+        results = list(self.pool.map(_step_one, self.envs, [int(a) for a in actions]))
+        next_obs, obs, rewards, term, trunc, infos = zip(*results)
+        return np.stack(next_obs), np.stack(obs), np.array(rewards), np.array(term), np.array(trunc), list(infos)
+
+    def close(self) -> None:
+        self.pool.shutdown()
+        for env in self.envs:
+            env.close()
+
+
+def _worker(make_env, shm_name: str, index: int, shape, conn) -> None:
+    """A subprocess's loop: step on request, write both stacks into shared memory, reply with the rest."""
+    shm = shared_memory.SharedMemory(name=shm_name)
+    slots = np.ndarray((2, *shape), np.uint8, buffer=shm.buf, offset=index * 2 * int(np.prod(shape)))
+    env = make_env()
+    try:
+        while True:
+            command, value = conn.recv()
+            if command == "reset":
+                slots[1] = env.reset(seed=value)[0]
+                conn.send(None)
+            elif command == "step":
+                next_obs, obs, reward, terminated, truncated, info = _step_one(env, value)
+                slots[0], slots[1] = next_obs, obs
+                conn.send((reward, terminated, truncated, info))
+            else:
+                break
+    finally:
+        env.close()
+        shm.close()
+
+
+class ProcessActors:
+    """N environments in N worker processes (spawned: forking a JAX process is unsafe)."""
+
+    def __init__(self, make_env, n: int, obs_shape=(4, 84, 84)):
+        self.n, self.shape = n, tuple(obs_shape)
+        size = n * 2 * int(np.prod(self.shape))
+        self.shm = shared_memory.SharedMemory(create=True, size=size)
+        self.slots = np.ndarray((n, 2, *self.shape), np.uint8, buffer=self.shm.buf)
+        ctx = mp.get_context("spawn")
+        self.conns, self.procs = [], []
+        for i in range(n):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_worker, args=(make_env, self.shm.name, i, self.shape, child), daemon=True)
+            proc.start()
+            self.conns.append(parent)
+            self.procs.append(proc)
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        for i, conn in enumerate(self.conns):
+            conn.send(("reset", None if seed is None else seed + i))
+        for conn in self.conns:
+            conn.recv()
+        return self.slots[:, 1].copy()
+
+    def step(self, actions):
+        for conn, a in zip(self.conns, actions):
+            conn.send(("step", int(a)))
+        replies = [conn.recv() for conn in self.conns]
+        rewards, term, trunc, infos = zip(*replies)
+        return (self.slots[:, 0].copy(), self.slots[:, 1].copy(), np.array(rewards), np.array(term),
+                np.array(trunc), list(infos))
+
+    def close(self) -> None:
+        for conn in self.conns:
+            conn.send(("close", None))
+        for proc in self.procs:
+            proc.join(timeout=10)
+        self.shm.close()
+        self.shm.unlink()
+
+
+def make_actors(kind: str, make_env, n: int):
+    if kind not in KINDS:
+        raise ValueError(f"unknown actors {kind!r}: valid choices are {', '.join(map(repr, KINDS))}")
+    return ThreadActors(make_env, n) if kind == "threads" else ProcessActors(make_env, n)

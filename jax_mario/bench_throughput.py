@@ -1,0 +1,133 @@
+"""Throughput benchmarks: the learner's updates/s and parallel actors' agent steps/s.
+
+Each figure comes with a reference measured in the same run (see jax_mario.bench).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+import numpy as np
+
+def _time_per_call(fn, calls: int) -> float:
+    """Seconds per call of ``fn`` (which blocks until its result is ready), best of three rounds."""
+    best = np.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.perf_counter() - start) / calls)
+    return best
+
+
+def bench_learner(calls: int = 20, k: int = 8, progress=print) -> dict:
+    """Updates/s at batch 32 and 256, replay sampling as a share of an update, and K updates
+    per jitted call against K separate calls; each figure next to its reference."""
+    import jax
+
+    from jax_mario.frame_replay import FrameReplayBuffer
+    from jax_mario.learner import Batch, create_state, update, update_many
+    from jax_mario.replay import ReplayBuffer
+
+    rng = np.random.default_rng(0)
+    pool = rng.integers(0, 256, (64, 4, 84, 84), dtype=np.uint8)
+    buffers = {"stacks": ReplayBuffer(30_000, (4, 84, 84), 0), "frames": FrameReplayBuffer(30_000, (4, 84, 84), 0)}
+    for buf in buffers.values():
+        for t in range(30_000):
+            if t % 200 == 0:
+                buf.begin_episode(np.stack([pool[t % 64][-1]] * 4))
+            buf.record(int(rng.integers(5)), 1.0, pool[(t + 1) % 64], t % 200 == 199, False)
+    state = create_state(jax.random.key(0), 5, "ddqn")
+    result = {"benchmark": "learner", "device": str(jax.devices()[0]), "calls": calls, "k": k}
+
+    def step(batch):
+        nonlocal state
+        state, m = update(state, batch)
+        jax.block_until_ready(m)
+
+    for size in (32, 256):
+        batch = buffers["stacks"].sample(size)
+        step(batch)  # compile
+        seconds = _time_per_call(lambda: step(batch), max(2, calls * 32 // size))
+        result[f"updates_per_s_batch{size}"] = 1 / seconds
+        progress(f"  batch {size}: {1 / seconds:.1f} updates/s")
+    update_s = 1 / result["updates_per_s_batch32"]
+    for name, buf in buffers.items():
+        sample_s = _time_per_call(lambda: buf.sample(32), 200)
+        result[f"sample_ms_{name}"] = 1e3 * sample_s
+        result[f"sample_share_{name}"] = sample_s / update_s
+    stacked = Batch(*(np.stack(x) for x in zip(*[buffers["stacks"].sample(32) for _ in range(k)])))
+    singles = [buffers["stacks"].sample(32) for _ in range(k)]
+
+    def many():
+        nonlocal state
+        state, m = update_many(state, stacked)
+        jax.block_until_ready(m)
+
+    many()  # compile
+    result["k_separate_s"] = _time_per_call(lambda: [step(b) for b in singles], max(1, calls // k))
+    result["k_scanned_s"] = _time_per_call(many, max(1, calls // k))
+    result["scan_gain"] = result["k_separate_s"] / result["k_scanned_s"]
+    return result
+
+
+def print_learner(res: dict) -> None:
+    print(f"learner benchmark on {res['device']}: double-DQN updates of the paper's CNN, best of 3 rounds")
+    print(f"  batch 32: {res['updates_per_s_batch32']:8.1f} updates/s   (reference)")
+    print(f"  batch 256: {res['updates_per_s_batch256']:7.1f} updates/s   "
+          f"{res['updates_per_s_batch256'] * 256 / (res['updates_per_s_batch32'] * 32):.2f}x the transitions/s")
+    for name in ("stacks", "frames"):
+        print(f"  sampling a batch of 32 ({name} replay): {res[f'sample_ms_{name}']:.2f} ms = "
+              f"{100 * res[f'sample_share_{name}']:.1f} % of an update")
+    print(f"  {res['k']} updates per jitted call (lax.scan): {res['k_scanned_s'] * 1e3:.0f} ms against "
+          f"{res['k_separate_s'] * 1e3:.0f} ms for {res['k']} calls: gain {res['scan_gain']:.2f}x")
+
+
+def bench_actors(n: int = 2, steps: int = 600, progress=print) -> dict:
+    """Agent steps/s of N environments in threads and in processes against one environment,
+    with batched epsilon-greedy action selection through the paper's CNN on every step."""
+    import jax
+
+    from jax_mario.actors import KINDS, make_actors
+    from jax_mario.env import make_env
+    from jax_mario.exploration import make_policy
+    from jax_mario.networks import init_params, q_network
+
+    act = make_policy(q_network(5).apply)
+    params = init_params(jax.random.key(0), 5)
+    key = jax.random.key(1)
+
+    def run(actors, count: int) -> float:
+        obs = actors.reset(seed=0)
+        act(params, obs, 1.0, key).block_until_ready()  # compile for this batch size
+        start, t = time.perf_counter(), 0
+        while t < steps:
+            actions = np.asarray(act(params, obs, 1.0, jax.random.fold_in(key, t)))
+            _, obs, *_ = actors.step(actions)
+            t += count
+        return t / (time.perf_counter() - start)
+
+    result = {"benchmark": "actors", "num_envs": n, "steps": steps}
+    with_one = make_actors("threads", functools.partial(make_env), 1)
+    result["one_env_steps_per_s"] = run(with_one, 1)
+    with_one.close()
+    progress(f"  1 environment: {result['one_env_steps_per_s']:.0f} agent steps/s")
+    for kind in KINDS:
+        actors = make_actors(kind, functools.partial(make_env), n)
+        result[f"{kind}_steps_per_s"] = run(actors, n)
+        actors.close()
+        result[f"{kind}_ratio"] = result[f"{kind}_steps_per_s"] / result["one_env_steps_per_s"]
+        progress(f"  {n} {kind}: {result[f'{kind}_steps_per_s']:.0f} agent steps/s")
+    result["best"] = max(KINDS, key=lambda k: result[f"{k}_steps_per_s"])
+    return result
+
+
+def print_actors(res: dict) -> None:
+    print(f"actors benchmark: {res['num_envs']} environments of 1-1 with random actions chosen through the "
+          f"CNN, {res['steps']} agent steps each")
+    print(f"  1 environment                  {res['one_env_steps_per_s']:7.0f} agent steps/s   (reference)")
+    for kind in ("threads", "processes"):
+        print(f"  {res['num_envs']} environments, {kind:<10}    {res[f'{kind}_steps_per_s']:7.0f} agent steps/s   "
+              f"ratio {res[f'{kind}_ratio']:.2f}")
+    print(f"  faster: {res['best']}")
