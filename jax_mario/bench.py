@@ -173,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("--num-envs must be >= 2 and --steps >= 10")
         res = throughput.bench_actors(args["num_envs"], args["steps"], progress=log)
     else:
-        total = args.pop("total_steps", 150_000)
+        total = args.pop("total_steps", 100_000)
         episodes, epsilon, record = args.pop("eval_episodes"), args.pop("eval_epsilon"), args.pop("record")
         try:
             from jax_mario.bench_learning import bench_learn
