@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from jax_mario import rundir
 from jax_mario.checkpoint import CheckpointError
 from jax_mario.config import Config, add_config_flags
 
@@ -40,8 +41,6 @@ def train_main(argv: list[str] | None = None) -> int:
     add_config_flags(parser)
     args = vars(parser.parse_args(argv))
     resume, progress_bar = args.pop("resume"), not args.pop("no_progress")
-
-    from jax_mario import rundir  # after parsing: --help should not wait for JAX
 
     try:
         if resume is not None:
@@ -104,7 +103,6 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     import json
 
-    from jax_mario import rundir
     from jax_mario.checkpoint import load_params
     from jax_mario.evaluate import Recorder, evaluate
     from jax_mario.train import make_environment
@@ -209,9 +207,8 @@ def _diagnose(name: str, path: Path, output: Path, window: int | None) -> str | 
         diagnostics.training_curves(path, output, window or 50)
     else:
         from jax_mario.levelmap import cached_level_strip
-        from jax_mario.rundir import read_config
 
-        config, strip = read_config(path), None
+        config, strip = rundir.read_config(path), None
         if config.env == "mario":
             log = (lambda m: print(m, file=sys.stderr))
             strip = cached_level_strip(config.world, config.stage, path.parent / ".level-cache", log)
