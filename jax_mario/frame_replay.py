@@ -2,10 +2,11 @@
 
 A state is the stack of its episode's last ``S`` frames, the first frame repeated
 before the episode's start (exactly how the environments build their stacks at reset).
-The buffer keeps one ring of frames and, per transition, the absolute index of its
-state's newest frame, of its next state's newest frame and of its episode's first
-frame; a sampled stack gathers frames ``max(start, t - S + 1) .. t`` and so never
-crosses an episode boundary.
+The buffer keeps one ring of frames, each with a link to the frame before it in its
+episode (itself for an episode's first frame), and per transition the absolute index of
+its state's newest frame and of its next state's newest frame; a sampled stack follows
+the links back ``S - 1`` times and so never crosses an episode boundary, even when
+several environments' frames interleave in the ring.
 
 Its transitions ring has the same capacity, index and sampling as
 :class:`jax_mario.replay.ReplayBuffer`, so both return the same batches for the same
@@ -25,7 +26,7 @@ import numpy as np
 from jax_mario.learner import Batch
 from jax_mario.replay import Ring, _copy_in, check_memory
 
-INDEX_ARRAYS = ("obs_frame", "next_frame", "start_frame")
+INDEX_ARRAYS = ("obs_frame", "next_frame")
 
 
 def frame_capacity(capacity: int) -> int:
@@ -34,9 +35,9 @@ def frame_capacity(capacity: int) -> int:
 
 
 def frame_transition_bytes(obs_shape: tuple[int, ...]) -> float:
-    """Bytes a transition takes on average: its share of frames plus 3 int64 indices and 4 scalars."""
+    """Bytes a transition takes on average: its share of frames and their links, 2 indices, 4 scalars."""
     frame = int(np.prod(obs_shape[1:]))
-    return frame * (1 + 1 / 16) + 3 * 8 + 4 * 4
+    return (frame + 8) * (1 + 1 / 16) + 2 * 8 + 4 * 4
 
 
 class FrameReplayBuffer(Ring):
@@ -46,75 +47,87 @@ class FrameReplayBuffer(Ring):
                  gamma: float = 0.9):
         self.stack, frame_shape = obs_shape[0], tuple(obs_shape[1:])
         self.frames_capacity = frame_capacity(capacity)
-        check_memory(self.frames_capacity * int(np.prod(frame_shape)) + capacity * 40,
+        check_memory(int(self.frames_capacity * (int(np.prod(frame_shape)) + 8) + capacity * 32),
                      f"a frame replay buffer of {capacity:,} transitions")
         super().__init__(capacity, obs_shape, seed, n_step, gamma)
         self.frames = np.zeros((self.frames_capacity, *frame_shape), np.uint8)
+        # prev[k % F]: the frame before frame k in its episode (k itself for an episode's first frame).
+        # Frames of several streams interleave in the ring; the links keep each episode's order.
+        self.prev = np.zeros(self.frames_capacity, np.int64)
         for name in INDEX_ARRAYS:
             setattr(self, name, np.zeros(capacity, np.int64))
         self.written = 0  # frames written so far; frame k lives at k % frames_capacity
-        self._start = self._current = -1  # the episode's first frame and the current state's newest
 
     @property
     def nbytes(self) -> int:
-        return self.frames.nbytes + sum(getattr(self, n).nbytes for n in (*INDEX_ARRAYS, *(s for s, _ in self.SCALARS)))
+        arrays = (self.frames, self.prev, *(getattr(self, n) for n in (*INDEX_ARRAYS, *(s for s, _ in self.SCALARS))))
+        return sum(a.nbytes for a in arrays)
 
-    def _write(self, frame) -> int:
+    def _write(self, frame, prev: int | None) -> int:
         k = self.written
         self.frames[k % self.frames_capacity] = frame
+        self.prev[k % self.frames_capacity] = k if prev is None else prev
         self.written += 1
         return k
 
-    def begin_episode(self, obs) -> None:
+    def begin_episode(self, obs, stream: int = 0) -> None:
         """The reset observation: a stack of copies of the episode's first frame."""
         obs = np.asarray(obs)
         if not (obs == obs[-1]).all():
             raise ValueError("FrameReplayBuffer.begin_episode needs a reset stack (copies of one frame)")
-        self._start = self._current = self._write(obs[-1])
+        self.current[stream] = self._write(obs[-1], None)
 
-    def record(self, action: int, reward: float, next_obs, terminated: bool, truncated: bool) -> None:
-        """One agent step: store its new frame and the transitions it completes."""
-        newest = self._write(np.asarray(next_obs)[-1])
-        for obs_k, a, r, next_k, done, horizon in self.window.push(self._current, action, reward, newest,
-                                                                   terminated, truncated):
+    def record(self, action: int, reward: float, next_obs, terminated: bool, truncated: bool,
+               stream: int = 0) -> None:
+        """One agent step of a stream: store its new frame and the transitions it completes."""
+        newest = self._write(np.asarray(next_obs)[-1], self.current[stream])
+        window = self._window(stream)
+        for obs_k, a, r, next_k, done, horizon in window.push(self.current[stream], action, reward, newest,
+                                                              terminated, truncated):
             i = self._advance()
-            self.obs_frame[i], self.next_frame[i], self.start_frame[i] = obs_k, next_k, self._start
+            self.obs_frame[i], self.next_frame[i] = obs_k, next_k
             self._put_scalars(i, a, r, done, horizon)
-        self._current = newest
+        self.current[stream] = newest
 
-    def _stacks(self, newest: np.ndarray, start: np.ndarray) -> np.ndarray:
-        """(B, S, H, W) stacks ending at frames ``newest``, the first frame repeated before ``start``."""
-        k = np.maximum(start[:, None], newest[:, None] + np.arange(1 - self.stack, 1))
-        return self.frames[k % self.frames_capacity]
-
-    def _alive(self, idx: np.ndarray) -> np.ndarray:
-        oldest_needed = np.maximum(self.start_frame[idx], self.obs_frame[idx] - (self.stack - 1))
-        return oldest_needed >= self.written - self.frames_capacity
+    def _chain(self, newest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Frame indices (B, S) of the stacks ending at ``newest``, oldest first, and whether all are kept."""
+        limit = self.written - self.frames_capacity
+        ks, alive = [newest], newest >= limit
+        for _ in range(self.stack - 1):
+            k = np.where(alive, self.prev[ks[-1] % self.frames_capacity], ks[-1])
+            alive &= k >= limit
+            ks.append(k)
+        return np.stack(ks[::-1], axis=1), alive
 
     def sample(self, batch_size: int) -> Batch:
         """A batch drawn as ReplayBuffer draws it; a transition whose frames are gone is drawn again."""
         idx = self.sample_indices(batch_size)
-        dead = ~self._alive(idx)
-        while dead.any():
+        obs_k, alive = self._chain(self.obs_frame[idx])
+        while not alive.all():
+            dead = ~alive
             idx[dead] = self.rng.integers(0, self.size, size=int(dead.sum()))
-            dead = ~self._alive(idx)
-        start = self.start_frame[idx]
-        return Batch(self._stacks(self.obs_frame[idx], start), self.action[idx], self.reward[idx],
-                     self._stacks(self.next_frame[idx], start), self.done[idx], self.horizon[idx])
+            obs_k, alive = self._chain(self.obs_frame[idx])
+        next_k, _ = self._chain(self.next_frame[idx])  # newer frames of the same episodes: kept too
+        frames = lambda k: self.frames[k % self.frames_capacity]
+        return Batch(frames(obs_k), self.action[idx], self.reward[idx], frames(next_k), self.done[idx],
+                     self.horizon[idx])
 
     def state(self) -> tuple[dict, dict]:
-        n = self.size
+        n, kept = self.size, min(self.written, self.frames_capacity)
         arrays = {name: getattr(self, name)[:n] for name in (*INDEX_ARRAYS, *(s for s, _ in self.SCALARS))}
-        arrays["frames"] = self.frames[: min(self.written, self.frames_capacity)]
-        items = list(self.window.items)
-        meta = {**self._ring_meta(), "written": self.written, "start": self._start, "current": self._current,
-                "window": [[int(k), int(a), float(r)] for k, a, r in items]}
-        return arrays, meta
+        arrays["frames"], arrays["prev"] = self.frames[:kept], self.prev[:kept]
+        streams = [[stream, k, [[int(o), int(a), float(r)] for o, a, r in self._window(stream).items]]
+                   for stream, k in self.current.items()]
+        return arrays, {**self._ring_meta(), "written": self.written, "streams": streams}
 
     def load_state(self, arrays: dict, meta: dict) -> None:
         self._load_ring(arrays, meta)
         for name in INDEX_ARRAYS:
             _copy_in(self, name, arrays, meta["size"])
-        _copy_in(self, "frames", arrays, min(meta["written"], self.frames_capacity))
-        self.written, self._start, self._current = meta["written"], meta["start"], meta["current"]
-        self.window.items = deque((k, a, r) for k, a, r in meta["window"])
+        kept = min(meta["written"], self.frames_capacity)
+        _copy_in(self, "frames", arrays, kept)
+        _copy_in(self, "prev", arrays, kept)
+        self.written, self.current, self.windows = meta["written"], {}, {}
+        for stream, k, items in meta["streams"]:
+            self.current[stream] = k
+            self._window(stream).items = deque((o, a, r) for o, a, r in items)

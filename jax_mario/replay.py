@@ -8,7 +8,8 @@ paper's code did: 30,000 transitions take 1.7 GB instead of 6.8 GB. For large bu
 
 Both buffers are fed an episode at a time: :meth:`begin_episode` with the reset
 observation, then :meth:`record` after every agent step; an :class:`NStepWindow` inside
-turns the steps into (n-step) transitions. ``add`` stores a finished transition directly.
+turns the steps into (n-step) transitions. Several environments feed one buffer as
+separate ``stream``s. ``add`` stores a finished transition directly.
 """
 
 from __future__ import annotations
@@ -98,10 +99,19 @@ class Ring:
         self.index = 0  # where the next transition goes
         self.size = 0  # how many are stored
         self.rng = np.random.default_rng(seed)
-        self.window = NStepWindow(n_step, gamma)
+        self.n_step, self.gamma = n_step, gamma
+        NStepWindow(n_step, gamma)  # check n_step now
+        # Per stream (one per environment): the current state and the n-step window.
+        self.current: dict[int, object] = {}
+        self.windows: dict[int, NStepWindow] = {}
 
     def __len__(self) -> int:
         return self.size
+
+    def _window(self, stream: int) -> NStepWindow:
+        if stream not in self.windows:
+            self.windows[stream] = NStepWindow(self.n_step, self.gamma)
+        return self.windows[stream]
 
     def _advance(self) -> int:
         i = self.index
@@ -153,7 +163,6 @@ class ReplayBuffer(Ring):
         super().__init__(capacity, obs_shape, seed, n_step, gamma)
         self.obs = np.zeros((capacity, *self.obs_shape), np.uint8)
         self.next_obs = np.zeros((capacity, *self.obs_shape), np.uint8)
-        self._current = None
 
     @property
     def nbytes(self) -> int:
@@ -171,14 +180,16 @@ class ReplayBuffer(Ring):
         self.obs[i], self.next_obs[i] = obs, next_obs
         self._put_scalars(i, action, reward, done, horizon)
 
-    def begin_episode(self, obs) -> None:
-        self._current = obs
+    def begin_episode(self, obs, stream: int = 0) -> None:
+        self.current[stream] = obs
 
-    def record(self, action: int, reward: float, next_obs, terminated: bool, truncated: bool) -> None:
-        """One agent step from the current state; stores the transitions it completes."""
-        for transition in self.window.push(self._current, action, reward, next_obs, terminated, truncated):
+    def record(self, action: int, reward: float, next_obs, terminated: bool, truncated: bool,
+               stream: int = 0) -> None:
+        """One agent step from the stream's current state; stores the transitions it completes."""
+        window = self._window(stream)
+        for transition in window.push(self.current[stream], action, reward, next_obs, terminated, truncated):
             self.add(*transition)
-        self._current = next_obs
+        self.current[stream] = next_obs
 
     def sample(self, batch_size: int) -> Batch:
         """A batch of transitions, the same indices for every array."""
@@ -190,17 +201,20 @@ class ReplayBuffer(Ring):
         """(arrays, JSON-able meta) from which :meth:`load_state` rebuilds this buffer exactly."""
         n = self.size
         arrays = {name: getattr(self, name)[:n] for name in ("obs", "next_obs", *(s for s, _ in self.SCALARS))}
-        items = list(self.window.items)
-        arrays["window_obs"] = np.array([o for o, _, _ in items], np.uint8).reshape(-1, *self.obs_shape)
-        arrays["current"] = np.asarray(self._current, np.uint8).reshape(self.obs_shape)
-        meta = {**self._ring_meta(), "window": [[int(a), float(r)] for _, a, r in items]}
-        return arrays, meta
+        streams = []
+        for stream, obs in self.current.items():
+            items = list(self._window(stream).items)
+            arrays[f"window_obs_{stream}"] = np.array([o for o, _, _ in items], np.uint8).reshape(-1, *self.obs_shape)
+            arrays[f"current_{stream}"] = np.asarray(obs, np.uint8).reshape(self.obs_shape)
+            streams.append([stream, [[int(a), float(r)] for _, a, r in items]])
+        return arrays, {**self._ring_meta(), "streams": streams}
 
     def load_state(self, arrays: dict, meta: dict) -> None:
         self._load_ring(arrays, meta)
         for name in ("obs", "next_obs"):
             _copy_in(self, name, arrays, meta["size"])
-        self.window.items = deque(
-            (o, a, r) for o, (a, r) in zip(arrays["window_obs"], meta["window"])
-        )
-        self._current = arrays["current"]
+        self.current, self.windows = {}, {}
+        for stream, items in meta["streams"]:
+            self.current[stream] = arrays[f"current_{stream}"]
+            self._window(stream).items = deque(
+                (o, a, r) for o, (a, r) in zip(arrays[f"window_obs_{stream}"], items))

@@ -91,3 +91,29 @@ def test_memory_per_transition():
     assert 1_000_000 * lean < 8e9
     with pytest.raises(ValueError, match="reset stack"):
         FrameReplayBuffer(10, SHAPE, seed=0).begin_episode(np.arange(4 * 36, dtype=np.uint8).reshape(SHAPE))
+
+
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_interleaved_streams_match_the_simple_buffer(n_step):
+    """Two environments feeding one buffer: their frames interleave in the ring."""
+    a, b = episodes(seed=10, steps=90), episodes(seed=11, steps=90)
+
+    def steps(data):
+        for first, rows in data:
+            yield ("begin", first)
+            for row in rows:
+                yield ("record", row)
+
+    simple = ReplayBuffer(60, SHAPE, seed=4, n_step=n_step, gamma=0.9)
+    lean = FrameReplayBuffer(60, SHAPE, seed=4, n_step=n_step, gamma=0.9)
+    for pair in zip(steps(a), steps(b)):
+        for stream, (kind, value) in enumerate(pair):
+            for buf in (simple, lean):
+                if kind == "begin":
+                    buf.begin_episode(value, stream=stream)
+                else:
+                    buf.record(*value, stream=stream)
+    assert len(simple) == len(lean) == 60
+    for _ in range(20):
+        for x, y in zip(simple.sample(16), lean.sample(16)):
+            np.testing.assert_array_equal(x, y)
