@@ -46,12 +46,14 @@ class Recorder:
 
     def add(self, frames) -> None:
         for frame in frames:
-            if self._count % self._every == 0:
+            if self._count == 0:
                 with warnings.catch_warnings():
                     # The first MP4 frame starts ffmpeg by fork and exec: safe, though Python warns
                     # about forking a multithreaded (JAX) process.
                     warnings.filterwarnings("ignore", "os.fork", RuntimeWarning)
                     self._writer.append_data(frame)
+            elif self._count % self._every == 0:
+                self._writer.append_data(frame)
             self._count += 1
 
     def close(self) -> None:

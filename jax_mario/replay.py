@@ -99,8 +99,9 @@ class Ring:
         self.index = 0  # where the next transition goes
         self.size = 0  # how many are stored
         self.rng = np.random.default_rng(seed)
+        if n_step < 1:
+            raise ValueError(f"invalid n-step {n_step}: must be >= 1")
         self.n_step, self.gamma = n_step, gamma
-        NStepWindow(n_step, gamma)  # check n_step now
         # Per stream (one per environment): the current state and the n-step window.
         self.current: dict[int, object] = {}
         self.windows: dict[int, NStepWindow] = {}
