@@ -26,26 +26,51 @@ def _step_one(env, action):
     return obs, reset_obs, reward, terminated, truncated, info
 
 
+def _replay(env, seed: int | None, actions) -> np.ndarray:
+    """Reset, then take ``actions``: the emulator is deterministic, so this rebuilds an episode
+    under way exactly (its frame stack and reward trackers too); return its observation."""
+    obs = env.reset(seed=seed)[0]
+    for a in actions:
+        obs = env.step(int(a))[0]
+    return obs
+
+
+def _seed(seed: int | None, index: int) -> int | None:
+    return None if seed is None else seed + index
+
+
 class ThreadActors:
-    """N environments, each stepped by its own thread."""
+    """N environments, each stepped by its own thread (one environment: in the calling thread)."""
 
     def __init__(self, make_env, n: int):
         self.envs = [make_env() for _ in range(n)]
-        self.pool = ThreadPoolExecutor(max_workers=n)
+        self.pool = ThreadPoolExecutor(max_workers=n) if n > 1 else None
 
     def reset(self, seed: int | None = None) -> np.ndarray:
-        return np.stack([env.reset(seed=None if seed is None else seed + i)[0] for i, env in enumerate(self.envs)])
+        """Reset every environment, the i-th with ``seed + i``; return the stacked observations."""
+        return np.stack([env.reset(seed=_seed(seed, i))[0] for i, env in enumerate(self.envs)])
+
+    def replay(self, index: int, seed: int | None, actions) -> np.ndarray:
+        """Rebuild environment ``index``'s episode under way from its actions (see :func:`_replay`)."""
+        return _replay(self.envs[index], _seed(seed, index), actions)
 
     def step(self, actions):
         """(next obs, obs to act on, rewards, terminated, truncated, infos), one entry per environment."""
-        results = list(self.pool.map(_step_one, self.envs, [int(a) for a in actions]))
+        actions = [int(a) for a in actions]
+        if self.pool is None:
+            results = [_step_one(self.envs[0], actions[0])]
+        else:
+            results = list(self.pool.map(_step_one, self.envs, actions))
         next_obs, obs, rewards, term, trunc, infos = zip(*results)
         return np.stack(next_obs), np.stack(obs), np.array(rewards), np.array(term), np.array(trunc), list(infos)
 
     def close(self) -> None:
-        self.pool.shutdown()
+        """Close every environment; closing again does nothing."""
+        if self.pool is not None:
+            self.pool.shutdown()
         for env in self.envs:
             env.close()
+        self.envs, self.pool = [], None
 
 
 def _worker(make_env, shm_name: str, index: int, shape, conn) -> None:
@@ -58,6 +83,9 @@ def _worker(make_env, shm_name: str, index: int, shape, conn) -> None:
             command, value = conn.recv()
             if command == "reset":
                 slots[1] = env.reset(seed=value)[0]
+                conn.send(None)
+            elif command == "replay":
+                slots[1] = _replay(env, *value)
                 conn.send(None)
             elif command == "step":
                 next_obs, obs, reward, terminated, truncated, info = _step_one(env, value)
@@ -89,10 +117,15 @@ class ProcessActors:
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         for i, conn in enumerate(self.conns):
-            conn.send(("reset", None if seed is None else seed + i))
+            conn.send(("reset", _seed(seed, i)))
         for conn in self.conns:
             conn.recv()
         return self.slots[:, 1].copy()
+
+    def replay(self, index: int, seed: int | None, actions) -> np.ndarray:
+        self.conns[index].send(("replay", (_seed(seed, index), [int(a) for a in actions])))
+        self.conns[index].recv()
+        return self.slots[index, 1].copy()
 
     def step(self, actions):
         for conn, a in zip(self.conns, actions):
@@ -103,15 +136,25 @@ class ProcessActors:
                 np.array(trunc), list(infos))
 
     def close(self) -> None:
+        """Stop the workers and free the shared memory; closing again does nothing."""
         for conn in self.conns:
-            conn.send(("close", None))
+            try:
+                conn.send(("close", None))
+            except (BrokenPipeError, OSError):  # the worker is gone already
+                pass
         for proc in self.procs:
             proc.join(timeout=10)
-        self.shm.close()
-        self.shm.unlink()
+            if proc.is_alive():
+                proc.kill()
+        if self.conns:
+            self.slots = None
+            self.shm.close()
+            self.shm.unlink()
+        self.conns, self.procs = [], []
 
 
-def make_actors(kind: str, make_env, n: int):
+def make_actors(kind: str, make_env, n: int, obs_shape=(4, 84, 84)):
+    """N environments from ``make_env`` (a picklable callable, for processes) stepped as ``kind``."""
     if kind not in KINDS:
         raise ValueError(f"unknown actors {kind!r}: valid choices are {', '.join(map(repr, KINDS))}")
-    return ThreadActors(make_env, n) if kind == "threads" else ProcessActors(make_env, n)
+    return ThreadActors(make_env, n) if kind == "threads" else ProcessActors(make_env, n, obs_shape)

@@ -133,9 +133,23 @@ def _print_env(res: dict) -> None:
               f"pipeline / stock {res['pipeline_over_stock']:.2f}x")
 
 
+SHOW = {"env": _print_env, "actors": throughput.print_actors, "learner": throughput.print_learner,
+        "train": throughput.print_train}
+
+
+def _train_flags(parser) -> None:
+    from jax_mario.actors import KINDS
+
+    parser.add_argument("--num-envs", type=int, default=1, help="environments (default 1, the paper's)")
+    parser.add_argument("--actors", choices=KINDS, default="threads", help="how they run (default threads)")
+    parser.add_argument("--train-every", type=int, default=1, help="agent steps per update (default 1, the paper's)")
+    parser.add_argument("--steps", type=int, default=300, help="agent steps of each contender per round (default 300)")
+    parser.add_argument("--rounds", type=int, default=2, help="alternating rounds (default 2)")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="bench.py", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="which", required=True, metavar="{env,actors,learner,learn}")
+    sub = parser.add_subparsers(dest="which", required=True, metavar="{env,actors,learner,train,all,learn}")
     p_env = sub.add_parser("env", help="emulator pipeline frames/s against the raw emulator")
     p_env.add_argument("--steps", type=int, default=1500, help="agent steps per round (default 1500)")
     p_env.add_argument("--rounds", type=int, default=3, help="alternating rounds (default 3)")
@@ -150,6 +164,11 @@ def main(argv: list[str] | None = None) -> int:
     p_learner.add_argument("--calls", type=int, default=20, help="updates per round at batch 32 (default 20)")
     p_learner.add_argument("--updates-per-call", type=int, default=8, help="K for the scan figure (default 8)")
     p_learner.add_argument("--json", action="store_true", help="print one JSON object")
+    p_train = sub.add_parser("train", help="the training loop's agent steps/s against min(actors, learner)")
+    _train_flags(p_train)
+    p_train.add_argument("--json", action="store_true", help="print one JSON object")
+    p_all = sub.add_parser("all", help="env, actors, learner and train, with their default settings")
+    p_all.add_argument("--json", action="store_true", help="print one JSON object")
     p_learn = sub.add_parser("learn", help="train on 1-1, then the trained policy against random")
     p_learn.add_argument("--eval-episodes", type=int, default=10, help="episodes for each policy (default 10)")
     p_learn.add_argument("--eval-epsilon", type=float, default=0.02,
@@ -160,6 +179,20 @@ def main(argv: list[str] | None = None) -> int:
     args = vars(parser.parse_args(argv))
     which, as_json = args.pop("which"), args.pop("json")
     log = (lambda msg: print(msg, file=sys.stderr)) if as_json else print
+    from jax_mario.train import reserve_acting_device
+
+    reserve_acting_device()  # before any JAX operation, as bin/train.py
+    if which == "all":
+        results = {}
+        for name, run in (("env", bench_env), ("actors", throughput.bench_actors),
+                          ("learner", throughput.bench_learner), ("train", throughput.bench_train)):
+            log(f"{name} benchmark ...")
+            results[name] = run(progress=log)
+            if not as_json:
+                SHOW[name](results[name])
+        if as_json:
+            print(json.dumps(results))
+        return 0
     if which == "env":
         if args["steps"] < 1 or args["rounds"] < 1:
             parser.error("--steps and --rounds must be >= 1")
@@ -172,6 +205,11 @@ def main(argv: list[str] | None = None) -> int:
         if args["num_envs"] < 2 or args["steps"] < 10:
             parser.error("--num-envs must be >= 2 and --steps >= 10")
         res = throughput.bench_actors(args["num_envs"], args["steps"], progress=log)
+    elif which == "train":
+        if args["num_envs"] < 1 or args["train_every"] < 1 or args["steps"] < 20 or args["rounds"] < 1:
+            parser.error("--num-envs, --train-every and --rounds must be >= 1, --steps >= 20")
+        res = throughput.bench_train(args["num_envs"], args["actors"], args["train_every"], args["steps"],
+                                     args["rounds"], progress=log)
     else:
         total = args.pop("total_steps", 100_000)
         episodes, epsilon, record = args.pop("eval_episodes"), args.pop("eval_epsilon"), args.pop("record")
@@ -187,6 +225,6 @@ def main(argv: list[str] | None = None) -> int:
         if which == "learn":
             from jax_mario.bench_learning import print_learn as show
         else:
-            show = {"env": _print_env, "learner": throughput.print_learner, "actors": throughput.print_actors}[which]
+            show = SHOW[which]
         show(res)
     return 0

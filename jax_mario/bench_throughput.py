@@ -131,3 +131,88 @@ def print_actors(res: dict) -> None:
         print(f"  {res['num_envs']} environments, {kind:<10}    {res[f'{kind}_steps_per_s']:7.0f} agent steps/s   "
               f"ratio {res[f'{kind}_ratio']:.2f}")
     print(f"  faster: {res['best']}")
+
+
+def _steps_per_s(step, count, steps: int) -> float:
+    """Agent steps/s of ``step()`` (``count()`` reads the agent steps so far) over ``steps`` steps."""
+    start, first = time.perf_counter(), count()
+    while count() - first < steps:
+        step()
+    return (count() - first) / (time.perf_counter() - start)
+
+
+def bench_train(n: int = 1, kind: str = "threads", train_every: int = 1, steps: int = 300, rounds: int = 2,
+                progress=print) -> dict:
+    """End-to-end agent steps/s of the real training loop, overlapped and sequential, against
+    the bound min(actors' steps/s, learner's updates/s x train_every), all measured in this run
+    on the same environments, policy, params and replay buffer."""
+    import tempfile
+    from pathlib import Path
+
+    import jax
+
+    from jax_mario.actors import make_actors
+    from jax_mario.config import Config
+    from jax_mario.learner import update
+    from jax_mario.train import Trainer, make_environment, resolve_loop
+
+    loops = ("overlapped", "sequential")
+    config = Config(num_envs=n, actors=kind, train_every=train_every, buffer_size=5000, learning_starts=64,
+                    checkpoint_every=10**9)
+    result = {"benchmark": "train", "device": str(jax.devices()[0]), "num_envs": n, "actors": kind,
+              "train_every": train_every, "steps": steps, "rounds": rounds, "auto_loop": resolve_loop("auto")}
+    with tempfile.TemporaryDirectory() as tmp:
+        trainers = {loop: Trainer(config.replace(loop=loop), Path(tmp) / loop, progress_bar=False) for loop in loops}
+        for t in trainers.values():  # past learning_starts, every function compiled
+            _steps_per_s(t.step, lambda t=t: t.p.steps, 200)
+        ref = trainers["sequential"]
+        actors = make_actors(kind, functools.partial(make_environment, config), n)
+        obs = actors.reset(seed=0)
+
+        def act_and_step():
+            nonlocal obs
+            key = jax.random.fold_in(ref.act_key, actors_steps[0])
+            _, obs, *_ = actors.step(np.asarray(ref.act(ref.acting, obs, 0.02, key)))
+            actors_steps[0] += n
+
+        def learn():
+            nonlocal state
+            state, m = update(state, ref.replay.sample(config.batch_size))
+            jax.block_until_ready(m)
+            learner_steps[0] += 1
+
+        actors_steps, learner_steps, state = [0], [0], ref.learner
+        best = {"actors_steps_per_s": 0.0, "learner_updates_per_s": 0.0, **{f"{loop}_steps_per_s": 0.0 for loop in loops}}
+        for r in range(rounds):
+            figures = {"actors_steps_per_s": _steps_per_s(act_and_step, lambda: actors_steps[0], steps),
+                       "learner_updates_per_s": _steps_per_s(learn, lambda: learner_steps[0], steps // (4 * train_every) + 10)}
+            for loop, t in trainers.items():
+                figures[f"{loop}_steps_per_s"] = _steps_per_s(t.step, lambda t=t: t.p.steps, steps)
+                jax.block_until_ready(t.learner.params)
+            best = {k: max(v, figures[k]) for k, v in best.items()}
+            progress(f"  round {r + 1}/{rounds}: " + ", ".join(f"{k} {v:.1f}" for k, v in figures.items()))
+        actors.close()
+        for t in trainers.values():
+            t.close()
+    result.update(best)
+    result["bound_steps_per_s"] = min(best["actors_steps_per_s"], best["learner_updates_per_s"] * train_every)
+    # Acting and learning one after the other on the same cores: the harmonic combination.
+    result["in_turn_steps_per_s"] = 1 / (1 / best["actors_steps_per_s"] + 1 / (best["learner_updates_per_s"] * train_every))
+    for loop in loops:
+        result[f"{loop}_ratio"] = result[f"{loop}_steps_per_s"] / result["bound_steps_per_s"]
+    return result
+
+
+def print_train(res: dict) -> None:
+    print(f"train benchmark on {res['device']}: the training loop on 1-1, {res['num_envs']} environment(s) "
+          f"({res['actors']}), one update per {res['train_every']} agent step(s), best of {res['rounds']} rounds")
+    print(f"  actors alone (acting + stepping)       {res['actors_steps_per_s']:7.1f} agent steps/s")
+    print(f"  learner alone (sampling + update)      {res['learner_updates_per_s']:7.1f} updates/s "
+          f"= {res['learner_updates_per_s'] * res['train_every']:.1f} agent steps/s")
+    print(f"  bound: the slower of the two           {res['bound_steps_per_s']:7.1f} agent steps/s   (reference)")
+    print(f"  the two in turn on the same cores      {res['in_turn_steps_per_s']:7.1f} agent steps/s   "
+          f"ratio {res['in_turn_steps_per_s'] / res['bound_steps_per_s']:.2f}")
+    for loop in ("overlapped", "sequential"):
+        chosen = "   <- --loop auto here" if res["auto_loop"] == loop else ""
+        print(f"  training loop, {loop:<10}              {res[f'{loop}_steps_per_s']:7.1f} agent steps/s   "
+              f"ratio {res[f'{loop}_ratio']:.2f}{chosen}")

@@ -2,7 +2,8 @@
 
 ``params.msgpack`` holds the online params (``flax.serialization``): the export to load
 elsewhere with :func:`load_params`. A checkpoint is a directory ``checkpoint/step-N/``
-with the learner state (msgpack), the replay buffer's arrays (npy) and the loop's
+with the learner state (msgpack; with an overlapped loop also the params the actors
+act on, one update behind), the replay buffer's arrays (npy) and the loop's
 counters and RNG states (JSON); ``checkpoint/latest`` names the newest complete one.
 Every file is written to a temporary name, fsynced and renamed, and ``latest`` moves
 only once the new directory is complete, so a kill at any moment leaves the previous
@@ -117,10 +118,12 @@ def load_params(path: Path, num_actions: int | None = None):
 # -- training-state checkpoints ------------------------------------------------------------
 
 
-def save_checkpoint(run_dir: Path, step: int, learner, replay, progress: dict, arrays: dict) -> Path:
+def save_checkpoint(run_dir: Path, step: int, learner, replay, progress: dict, arrays: dict,
+                    acting_params=None) -> Path:
     """Write a complete checkpoint for ``step``, point ``checkpoint/latest`` at it, drop older ones.
 
-    ``progress`` is JSON-able loop state; ``arrays`` are further numpy arrays to keep.
+    ``progress`` is JSON-able loop state; ``arrays`` are further numpy arrays to keep;
+    ``acting_params``, when given, the params actors act on if they differ from the learner's.
     """
     root = Path(run_dir) / "checkpoint"
     root.mkdir(parents=True, exist_ok=True)
@@ -129,6 +132,8 @@ def save_checkpoint(run_dir: Path, step: int, learner, replay, progress: dict, a
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     atomic_write(tmp / "learner.msgpack", serialization.to_bytes(learner))
+    if acting_params is not None:
+        atomic_write(tmp / "acting.msgpack", serialization.to_bytes(acting_params))
     replay_arrays, replay_meta = replay.state()
     named = {f"replay_{key}": value for key, value in replay_arrays.items()}
     named.update({f"array_{key}": value for key, value in arrays.items()})
@@ -154,7 +159,8 @@ def save_checkpoint(run_dir: Path, step: int, learner, replay, progress: dict, a
 def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
     """Restore the newest checkpoint into ``replay`` (in place, through its ``load_state``); return the rest.
 
-    Returns ``{"learner": LearnerState, "progress": dict, "step": int, "arrays": dict}``. Raises
+    Returns ``{"learner": LearnerState, "acting": params or None, "progress": dict, "step": int,
+    "arrays": dict}``; ``acting`` is None when the checkpoint has none (a sequential loop). Raises
     CheckpointError naming the file when anything is missing, truncated or mismatched.
     """
     root = Path(run_dir) / "checkpoint"
@@ -175,6 +181,12 @@ def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
     restored = _restore_msgpack(learner_path)
     check_like(learner_path, learner_template, restored, "the learner state of this config")
     learner = serialization.from_state_dict(learner_template, restored)
+    acting = None
+    acting_path = folder / "acting.msgpack"
+    if acting_path.exists():
+        restored = _restore_msgpack(acting_path)
+        check_like(acting_path, learner.params, restored, "the acting params of this config")
+        acting = serialization.from_state_dict(learner.params, restored)
 
     replay_arrays = {key: _load_npy(folder / f"replay_{key}.npy") for key in rmeta.get("arrays", [])}
     try:
@@ -182,7 +194,7 @@ def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
     except (ValueError, KeyError) as e:
         raise CheckpointError(f"{folder}: the replay buffer does not match: {e}") from None
     arrays = {key: _load_npy(folder / f"array_{key}.npy") for key in meta.get("arrays", [])}
-    return {"learner": learner, "progress": progress, "step": step, "arrays": arrays}
+    return {"learner": learner, "acting": acting, "progress": progress, "step": step, "arrays": arrays}
 
 
 def _load_npy(path: Path) -> np.ndarray:

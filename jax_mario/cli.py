@@ -61,8 +61,9 @@ def train_main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         parser.error(str(e))
 
-    from jax_mario.train import Trainer
+    from jax_mario.train import Trainer, reserve_acting_device
 
+    reserve_acting_device()
     print(f"config: {config}\ndevice: {rundir.device_description()}\nrun directory: {run_dir}", file=sys.stderr)
     try:
         trainer = Trainer(config, run_dir, resume=resume is not None, progress_bar=progress_bar)

@@ -11,12 +11,14 @@ import dataclasses
 import json
 from dataclasses import dataclass
 
+from jax_mario.actors import KINDS as ACTOR_KINDS
 from jax_mario.env import ACTION_SETS, REWARDS, STAGES, WORLDS
 from jax_mario.exploration import SCHEDULES
 from jax_mario.learner import VARIANTS
 
 ENVIRONMENTS = ("mario", "corridor")
 REPLAYS = ("auto", "stacks", "frames")
+LOOPS = ("auto", "overlapped", "sequential")
 
 
 def _opt(default, help: str, choices=None, type=None):
@@ -68,6 +70,13 @@ class Config:
     buffer_size: int = _opt(30_000, "replay capacity in transitions (30,000 take 1.7 GB as stacks)")
     replay: str = _opt("auto", "stacks: state and next state stored whole (the paper); frames: each frame "
                        "once, 7.5x leaner; auto: frames above 100,000 transitions", REPLAYS)
+    # -- acting ------------------------------------------------------------------------------------
+    num_envs: int = _opt(1, "environments stepped in parallel, each agent step of each one counted (the paper: 1)")
+    actors: str = _opt("threads", "how several environments run: threads (nes-py releases the GIL) or one "
+                       "subprocess each", ACTOR_KINDS)
+    loop: str = _opt("auto", "sequential: the paper's order, act, store, update; overlapped: act on the params "
+                     "from before the latest update call while it runs (acting lags one call); auto: overlapped "
+                     "where the learner has an accelerator, sequential on a CPU-only machine", LOOPS)
     # -- the run ---------------------------------------------------------------------------------
     run_dir: str | None = _opt(None, "where to write the run (default runs/<variant>-<world>-<stage>-"
                                "seed<seed>-<timestamp>)", type=str)
@@ -81,7 +90,7 @@ class Config:
                 raise ValueError(f"invalid --{_flag(f.name)} {value!r}: valid choices are {shown}")
         for name in ("frame_skip", "frame_stack", "episodes", "batch_size", "target_every", "train_every", "n_step",
                      "updates_per_call",
-                     "buffer_size", "checkpoint_every", "epsilon_steps"):
+                     "num_envs", "buffer_size", "checkpoint_every", "epsilon_steps"):
             _require(name, getattr(self, name) >= 1, "must be >= 1")
         for name in ("stall_steps", "total_steps"):
             value = getattr(self, name)

@@ -2,21 +2,29 @@
 
 Per agent step, as the paper's code: act epsilon-greedily, step the environment,
 store the transition, then (once the buffer holds ``learning_starts`` transitions and
-one batch) one update every ``train_every`` steps. Stops at ``episodes`` or
-``total_steps``, whichever comes first, writing a checkpoint every
-``checkpoint_every`` steps and at the end. Ctrl-C or SIGTERM stops at the next step
-boundary with a checkpoint. The loop's own state lives in :class:`Progress`, saved
-with every checkpoint, so a resumed run continues bit for bit on the CPU.
+one batch) one update every ``train_every`` steps. With ``num_envs`` N, one loop step
+acts for N environments at once (one batched forward pass) and counts N agent steps.
+
+The ``sequential`` loop is the paper's order, each action from the params of every
+update so far. The ``overlapped`` loop acts on the params as they were before the
+latest update call, so the update just dispatched (JAX dispatch is asynchronous) runs
+while the environments step: on an accelerator that hides acting behind learning. On a
+CPU-only machine both compete for the same cores, and ``auto`` (the default) keeps the
+paper's order there. Both are deterministic.
+
+Stops at ``episodes`` or ``total_steps``, whichever comes first, writing a checkpoint
+every ``checkpoint_every`` agent steps and at the end. Ctrl-C or SIGTERM stops at the
+next step boundary with a checkpoint. The loop's own state (:class:`Progress`) is
+saved with every checkpoint, so a resumed run continues bit for bit on the CPU.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
+import functools
 import signal
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import jax
@@ -25,38 +33,19 @@ from tensorboardX import SummaryWriter
 from tqdm import tqdm
 
 from jax_mario import checkpoint, rundir
+from jax_mario.actors import make_actors
 from jax_mario.config import Config
 from jax_mario.corridor import Corridor
 from jax_mario.env import make_env
 from jax_mario.exploration import make_policy, make_schedule
 from jax_mario.learner import Batch, create_state, update, update_many
 from jax_mario.frame_replay import FrameReplayBuffer
+from jax_mario.progress import METRICS, Episode, Progress, all_finite, episode_row, metric_rows
 from jax_mario.replay import ReplayBuffer
-
-METRICS = ("loss", "q_mean", "td_abs")
 
 
 class TrainingError(Exception):
     """Training cannot go on (a non-finite loss); the last good checkpoint is kept."""
-
-
-@dataclass
-class Progress:
-    """Everything the loop carries between steps, besides learner, replay and environment."""
-
-    steps: int = 0
-    episodes: int = 0
-    updates: int = 0
-    wall: float = 0.0  # seconds of training before this process
-    csv_rows: int = 0
-    recent_rewards: list = field(default_factory=list)  # last 100 episodes
-    recent_wins: list = field(default_factory=list)
-    # the episode under way
-    actions: list = field(default_factory=list)
-    reward: float = 0.0
-    max_x: int = 0
-    metrics: list = field(default_factory=list)  # (loss, q_mean, td_abs) per update, or per K updates
-    episode_wall: float = 0.0
 
 
 def make_environment(config: Config, render_mode: str | None = None):
@@ -76,6 +65,34 @@ def make_replay(config: Config, obs_shape: tuple[int, ...]):
     return cls(config.buffer_size, obs_shape, config.seed, config.n_step, config.gamma)
 
 
+def reserve_acting_device() -> None:
+    """Ask JAX for a second CPU device; call before any JAX operation, else this does nothing.
+
+    XLA:CPU runs one device's computations in dispatch order, so an action asked for
+    while an update runs would wait for it: the overlapped loop acts on the second device.
+    """
+    try:
+        jax.config.update("jax_num_cpu_devices", 2)
+    except RuntimeError:  # the backends have started: acting shares the learner's device
+        pass
+
+
+def resolve_loop(loop: str) -> str:
+    """``auto``: overlapped where the learner has an accelerator, else the paper's sequential order."""
+    if loop != "auto":
+        return loop
+    return "sequential" if jax.default_backend() == "cpu" else "overlapped"
+
+
+def acting_device(loop: str):
+    """Where the actors' forward passes run: beside the learner's update when overlapped (the
+    host CPU, or its second device on a CPU-only machine), on the learner's device when sequential."""
+    if loop == "sequential":
+        return jax.devices()[0]
+    cpus = jax.devices("cpu")
+    return cpus[1] if jax.default_backend() == "cpu" and len(cpus) > 1 else cpus[0]
+
+
 def epsilon_at(config: Config, schedule, p: Progress) -> float:
     """The paper's schedule counts learning updates; the linear one counts agent steps."""
     return schedule(p.updates if config.epsilon_schedule == "paper" else p.steps)
@@ -85,54 +102,69 @@ class Trainer:
     """Owns a run's pieces; :meth:`run` trains until a budget is spent or a signal arrives."""
 
     def __init__(self, config: Config, run_dir: Path, resume: bool = False, progress_bar: bool = True):
+        config = config.replace(loop=resolve_loop(config.loop))  # config.json records the loop that ran
         self.config, self.run_dir, self.progress_bar = config, Path(run_dir), progress_bar
-        self.env = make_environment(config)
+        probe = make_environment(config)  # the spaces, before the actors exist (they may be subprocesses)
+        num_actions, obs_shape = int(probe.action_space.n), probe.observation_space.shape
+        probe.close()
         key = jax.random.key(config.seed)
-        init_key, self.act_key = jax.random.split(key)
-        self.learner = create_state(init_key, int(self.env.action_space.n), config.variant, config.lr,
+        init_key, act_key = jax.random.split(key)
+        self.learner = create_state(init_key, num_actions, config.variant, config.lr,
                                     config.gamma, config.target_every, config.huber_delta)
-        self.replay = make_replay(config, self.env.observation_space.shape)
+        self.act_device = acting_device(config.loop)
+        self.act_key = jax.device_put(act_key, self.act_device)
+        self.acting = jax.device_put(self.learner.params, self.act_device)  # what the actors act on
+        self.replay = make_replay(config, obs_shape)
         self.act = make_policy(self.learner.apply_fn)
         self.schedule = make_schedule(config.epsilon_schedule, config.epsilon_start, config.epsilon_end,
                                       config.epsilon_decay, config.epsilon_steps)
-        self.p = Progress()
-        self.obs, _ = self.env.reset(seed=config.seed)
-        self.replay.begin_episode(self.obs)
-        if resume:
-            self._restore()
-        else:
-            self.run_dir.mkdir(parents=True, exist_ok=True)
-            rundir.write_config(self.run_dir, config)
+        self.actors = make_actors(config.actors, functools.partial(make_environment, config), config.num_envs,
+                                  obs_shape)
+        try:
+            self.p = Progress(envs=[Episode() for _ in range(config.num_envs)])
+            self.obs = self.actors.reset(seed=config.seed)
+            if resume:
+                self._restore()
+            else:
+                self.run_dir.mkdir(parents=True, exist_ok=True)
+                rundir.write_config(self.run_dir, config)
+                for i, obs in enumerate(self.obs):
+                    self.replay.begin_episode(obs, stream=i)
+        except BaseException:
+            self.actors.close()
+            raise
         self.log = rundir.EpisodeLog(self.run_dir, self.p.csv_rows if resume else None)
         self.tb = SummaryWriter(logdir=str(self.run_dir / "tb"))
         self.stop_signal = None
         self._nonfinite = False
+        self._t0, self._wall0 = time.perf_counter(), self.p.wall
 
     # -- checkpoints ------------------------------------------------------------------------
 
     def _restore(self) -> None:
+        c = self.config
         loaded = checkpoint.load_checkpoint(self.run_dir, self.learner, self.replay)
         self.learner = loaded["learner"]
-        self.p = Progress(**loaded["progress"])
-        # Replay the episode under way: the emulator is deterministic, so this rebuilds
-        # its exact state, stack and reward trackers included. (The replay buffer, its
-        # n-step window included, came back from the checkpoint.)
-        self.obs, _ = self.env.reset(seed=self.config.seed)
-        for a in self.p.actions:
-            self.obs, *_ = self.env.step(a)
-        saved = loaded["arrays"].get("obs")
-        if saved is not None and not np.array_equal(saved, self.obs):
+        acting = self.learner.params if loaded["acting"] is None else loaded["acting"]
+        self.acting = jax.device_put(acting, self.act_device)
+        self.p = Progress.from_dict(loaded["progress"])
+        if len(self.p.envs) != c.num_envs:
             raise checkpoint.CheckpointError(
-                f"{self.run_dir}/checkpoint: replaying the episode under way did not reproduce its observation "
+                f"{self.run_dir}/checkpoint: holds {len(self.p.envs)} environments' episodes, the config {c.num_envs}")
+        # Rebuild each episode under way; the replay buffer, each stream's n-step window
+        # included, came back from the checkpoint.
+        self.obs = np.stack([self.actors.replay(i, c.seed, e.actions) for i, e in enumerate(self.p.envs)])
+        saved = loaded["arrays"].get("obs")
+        if saved is not None and not np.array_equal(saved.reshape(self.obs.shape), self.obs):
+            raise checkpoint.CheckpointError(
+                f"{self.run_dir}/checkpoint: replaying the episodes under way did not reproduce their observations "
                 "(another emulator version?)")
 
     def _finite(self) -> bool:
-        """Bring the episode's metrics to the host as rows of floats (one per update); all finite?"""
-        rows = []
-        for m in jax.device_get(self.p.metrics):
-            rows.extend(np.stack([np.atleast_1d(x) for x in m], axis=1).astype(float).tolist())
-        self.p.metrics = rows
-        return all(math.isfinite(x) for m in rows for x in m)
+        """Bring the episodes' metrics to the host as rows of floats (one per update); all finite?"""
+        for e in self.p.envs:
+            e.metrics = metric_rows(e.metrics)
+        return all(all_finite(e.metrics) for e in self.p.envs)
 
     def save(self) -> None:
         """Checkpoint and params export, unless the loss went non-finite since the last one."""
@@ -140,8 +172,9 @@ class Trainer:
             self._nonfinite = True
             return
         self.p.wall = self._wall()
+        acting = self.acting if self.config.loop == "overlapped" else None
         checkpoint.save_checkpoint(self.run_dir, self.p.steps, self.learner, self.replay,
-                                   dataclasses.asdict(self.p), {"obs": self.obs})
+                                   dataclasses.asdict(self.p), {"obs": self.obs}, acting)
         checkpoint.save_params(self.run_dir / "params.msgpack", self.learner.params)
 
     def _wall(self) -> float:
@@ -154,56 +187,71 @@ class Trainer:
         return p.episodes < c.episodes and (c.total_steps is None or p.steps < c.total_steps)
 
     def step(self) -> None:
-        """One agent step of the paper's loop, and one update when it is due."""
+        """One agent step of every environment, and the updates that fall due."""
         c, p = self.config, self.p
         epsilon = epsilon_at(c, self.schedule, p)
         key = jax.random.fold_in(self.act_key, p.steps)
-        action = int(self.act(self.learner.params, self.obs[None], epsilon, key)[0])
-        next_obs, reward, terminated, truncated, info = self.env.step(action)
-        # Only a real end (death, flag) stops bootstrapping; a truncated state still has a value.
-        self.replay.record(action, reward, next_obs, terminated, truncated)
-        p.steps += 1
-        p.actions.append(action)
-        p.reward += reward
-        p.max_x = max(p.max_x, int(info["x_pos"]))
+        actions = np.asarray(self.act(self.acting, jax.device_put(self.obs, self.act_device), epsilon, key))
+        next_obs, obs, rewards, terminated, truncated, infos = self.actors.step(actions)
+        for i, e in enumerate(p.envs):
+            # Only a real end (death, flag) stops bootstrapping; a truncated state still has a value.
+            self.replay.record(int(actions[i]), float(rewards[i]), next_obs[i], bool(terminated[i]),
+                               bool(truncated[i]), stream=i)
+            e.take(actions[i], rewards[i], infos[i]["x_pos"])
+        before = p.steps
+        p.steps += len(p.envs)
+        self._learn(before)
+        self.obs = obs
+        for i in np.flatnonzero(terminated | truncated):
+            self._end_episode(int(i), infos[i], epsilon)
+            self.replay.begin_episode(obs[i], stream=int(i))
+
+    def _learn(self, before: int) -> None:
+        """The update calls due between agent steps ``before`` and now: one per train_every x K steps."""
+        c, p = self.config, self.p
+        period = c.train_every * c.updates_per_call
+        calls = p.steps // period - before // period
+        if calls == 0 or len(self.replay) < max(c.learning_starts, c.batch_size):
+            return
+        if c.loop == "overlapped":
+            # Finished by now, or nearly: this call was dispatched a period ago.
+            self.acting = jax.device_put(self.learner.params, self.act_device)
         k = c.updates_per_call
-        if len(self.replay) >= max(c.learning_starts, c.batch_size) and p.steps % (c.train_every * k) == 0:
+        for _ in range(calls):
             if k == 1:
                 self.learner, m = update(self.learner, self.replay.sample(c.batch_size))
             else:
                 batches = [self.replay.sample(c.batch_size) for _ in range(k)]
                 self.learner, m = update_many(self.learner, Batch(*(np.stack(x) for x in zip(*batches))))
-            p.metrics.append(tuple(m[name] for name in METRICS))
             p.updates += k
-        self.obs = next_obs
-        if terminated or truncated:
-            self._end_episode(info, epsilon)
+            for e in p.envs:  # every episode under way saw this update
+                e.metrics.append(tuple(m[name] for name in METRICS))
+        if c.loop == "sequential":
+            self.acting = self.learner.params  # on the learner's device already
 
-    def _end_episode(self, info: dict, epsilon: float) -> None:
+    def _end_episode(self, i: int, info: dict, epsilon: float) -> None:
         p = self.p
         if not self._finite():
             self._nonfinite = True
             return
         now = self._wall()
-        seconds = now - p.episode_wall
-        means = np.mean(p.metrics, axis=0) if p.metrics else [float("nan")] * len(METRICS)
         p.episodes += 1
-        flag = bool(info["flag_get"])
-        row = {"episode": p.episodes, "agent_steps": p.steps, "wall_seconds": round(now, 3),
-               "reward": p.reward, "max_x_pos": p.max_x, "end_x_pos": int(info["x_pos"]), "flag_get": int(flag),
-               "length": len(p.actions), "epsilon": epsilon, "mean_loss": float(means[0]),
-               "mean_q": float(means[1]), "mean_abs_td": float(means[2]),
-               "steps_per_s": round(len(p.actions) / max(seconds, 1e-9), 2)}
+        e = p.envs[i]
+        row = episode_row(p, e, info, epsilon, now)
         self.log.write(row)
         p.csv_rows += 1
         for name in rundir.CSV_COLUMNS[3:]:
-            if math.isfinite(row[name]):  # no loss before learning starts
+            if np.isfinite(row[name]):  # no loss before learning starts
                 self.tb.add_scalar(f"episode/{name}", row[name], p.steps)
-        p.recent_rewards = (p.recent_rewards + [p.reward])[-100:]
-        p.recent_wins = (p.recent_wins + [int(flag)])[-100:]
-        p.actions, p.reward, p.max_x, p.metrics, p.episode_wall = [], 0.0, 0, [], now
-        self.obs, _ = self.env.reset()
-        self.replay.begin_episode(self.obs)
+        p.recent_rewards = (p.recent_rewards + [e.reward])[-100:]
+        p.recent_wins = (p.recent_wins + [row["flag_get"]])[-100:]
+        p.envs[i] = Episode(wall=now)
+
+    def close(self) -> None:
+        """Close the episode log, TensorBoard writer and environments (:meth:`run` does, when it ends)."""
+        self.log.close()
+        self.tb.close()
+        self.actors.close()
 
     def _on_signal(self, signum, frame) -> None:
         self.stop_signal = signal.Signals(signum).name
@@ -220,8 +268,9 @@ class Trainer:
         last_bar = (time.perf_counter(), p.steps, p.episodes)
         try:
             while self._budget_left() and self.stop_signal is None and not self._nonfinite:
+                before = p.steps
                 self.step()
-                if p.steps % c.checkpoint_every == 0:
+                if p.steps // c.checkpoint_every > before // c.checkpoint_every:
                     self.save()
                 if p.episodes != last_bar[2]:
                     t = time.perf_counter()
@@ -239,8 +288,7 @@ class Trainer:
                 return 1
         finally:
             bar.close()
-            self.log.close()
-            self.tb.close()
+            self.close()
             for s, handler in previous.items():
                 signal.signal(s, handler)
         if self.stop_signal is not None:

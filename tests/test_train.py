@@ -95,7 +95,7 @@ def test_resume_equals_one_go(tmp_path, replay):
     assert train(one, "--total-steps", "240", *flags) == 0
     assert train(split, "--total-steps", "120", *flags) == 0
     mid, _ = learner_and_replay(split, replay=replay)
-    assert mid["progress"]["actions"], "the checkpoint should fall inside an episode"
+    assert mid["progress"]["envs"][0]["actions"], "the checkpoint should fall inside an episode"
     assert train_main(["--resume", str(split), "--total-steps", "240", "--no-progress"]) == 0
 
     a, b = rows(one), rows(split)
@@ -188,7 +188,8 @@ def test_bad_params_files(runs, tmp_path):
 
 @pytest.mark.parametrize("argv", [
     ["--world", "9"], ["--variant", "double"], ["--lr", "-1"], ["--batch-size", "0"],
-    ["--gamma", "1.5"], ["--buffer-size", "16"], ["--total-steps", "ten"],
+    ["--gamma", "1.5"], ["--buffer-size", "16"], ["--total-steps", "ten"], ["--num-envs", "0"],
+    ["--actors", "fibers"], ["--loop", "parallel"],
 ])
 def test_invalid_flags_exit_2(argv, tmp_path):
     with pytest.raises(SystemExit) as e:

@@ -1,0 +1,135 @@
+"""Several environments and the two loops, on the real emulator: the same run whichever way
+the actors run, transitions kept apart per environment, acting one update call behind when
+overlapped, exact resume of all of it, and the train benchmark's arithmetic."""
+
+import csv
+import json
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from jax_mario.bench import main as bench_main
+from jax_mario.checkpoint import load_checkpoint
+from jax_mario.cli import train_main
+from jax_mario.config import Config
+from jax_mario.frame_replay import FrameReplayBuffer
+from jax_mario.learner import create_state
+from jax_mario.train import Trainer
+
+SMALL = ["--buffer-size", "300", "--stall-steps", "8", "--train-every", "2", "--target-every", "50",
+         "--no-progress", "--seed", "1", "--checkpoint-every", "1000", "--num-envs", "2"]
+TIMING_COLUMNS = {"wall_seconds", "steps_per_s"}
+
+
+def train(run_dir, *flags) -> int:
+    return train_main([*SMALL, "--run-dir", str(run_dir), *flags])
+
+
+def rows(run_dir):
+    with open(Path(run_dir) / "episodes.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
+
+
+def same_tree(a, b) -> bool:
+    la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+    return len(la) == len(lb) > 0 and all(np.array_equal(x, y) for x, y in zip(la, lb))
+
+
+def test_threads_and_processes_give_the_same_run(tmp_path):
+    assert train(tmp_path / "threads", "--total-steps", "400", "--actors", "threads") == 0
+    assert train(tmp_path / "processes", "--total-steps", "400", "--actors", "processes") == 0
+    a, b = rows(tmp_path / "threads"), rows(tmp_path / "processes")
+    assert len(a) >= 3 and a == b
+    assert sum(int(r["length"]) for r in a) <= 400 and int(a[-1]["agent_steps"]) <= 400
+    assert (tmp_path / "threads" / "params.msgpack").read_bytes() == (tmp_path / "processes" / "params.msgpack").read_bytes()
+
+
+def test_two_environments_keep_their_transitions_apart(tmp_path):
+    # No learning: epsilon stays 1, so the two environments play different random actions.
+    config = Config(num_envs=2, buffer_size=300, replay="stacks", stall_steps=8, learning_starts=10**6,
+                    total_steps=200, checkpoint_every=10**6, seed=3)
+    t = Trainer(config, tmp_path / "run", progress_bar=False)
+    try:
+        for _ in range(100):
+            t.step()
+        assert t.p.steps == 200 and len(t.replay) == 200
+        assert not np.array_equal(t.obs[0], t.obs[1])
+        # Within one environment's stream the next state is the state shifted by one frame;
+        # a transition stitched from the two environments would break that.
+        obs, next_obs = t.replay.obs[:200], t.replay.next_obs[:200]
+        assert np.array_equal(obs[:, 1:], next_obs[:, :-1])
+        assert t.p.episodes >= 1  # an episode boundary (a reset stack) is among the transitions
+    finally:
+        t.close()
+
+
+@pytest.mark.parametrize("loop", ["overlapped", "sequential"])
+def test_acting_params_lag_one_update_call_when_overlapped(tmp_path, loop):
+    config = Config(env="corridor", loop=loop, num_envs=2, buffer_size=200, batch_size=8, learning_starts=8,
+                    train_every=2, checkpoint_every=10**6, seed=0)
+    t = Trainer(config, tmp_path / loop, progress_bar=False)
+    try:
+        calls = 0
+        for _ in range(30):
+            before, acting_before, updates = t.learner.params, t.acting, t.p.updates
+            t.step()  # 2 agent steps: one update call once learning has started
+            if t.p.updates == updates:
+                assert same_tree(t.acting, acting_before)
+                continue
+            calls += 1
+            assert not same_tree(t.learner.params, before)
+            assert same_tree(t.acting, before if loop == "overlapped" else t.learner.params)
+        assert calls >= 20
+    finally:
+        t.close()
+
+
+def test_auto_loop_is_sequential_on_the_cpu(tmp_path):
+    t = Trainer(Config(env="corridor", buffer_size=100), tmp_path / "run", progress_bar=False)
+    t.close()
+    assert t.config.loop == "sequential"
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["config"]["loop"] == "sequential"
+
+
+def test_resume_equals_one_go_with_two_environments_overlapped(tmp_path):
+    one, split = tmp_path / "one", tmp_path / "split"
+    flags = ("--loop", "overlapped", "--n-step", "2", "--replay", "frames")
+    assert train(one, "--total-steps", "480", *flags) == 0
+    assert train(split, "--total-steps", "240", *flags) == 0
+    template = create_state(jax.random.key(0), 5, target_every=50)
+    mid = load_checkpoint(split, template, FrameReplayBuffer(300, (4, 84, 84), 0))
+    assert all(e["actions"] for e in mid["progress"]["envs"]), "both environments should be inside an episode"
+    assert mid["acting"] is not None and not same_tree(mid["acting"], mid["learner"].params)
+    assert train_main(["--resume", str(split), "--total-steps", "480", "--no-progress"]) == 0
+
+    assert rows(one) == rows(split) and len(rows(one)) >= 3
+    assert (one / "params.msgpack").read_bytes() == (split / "params.msgpack").read_bytes()
+    a = load_checkpoint(one, template, FrameReplayBuffer(300, (4, 84, 84), 0))
+    b = load_checkpoint(split, template, FrameReplayBuffer(300, (4, 84, 84), 0))
+    assert same_tree(a["learner"], b["learner"]) and same_tree(a["acting"], b["acting"])
+    untimed = lambda progress: [{k: v for k, v in e.items() if k != "wall"} for e in progress["envs"]]  # noqa: E731
+    assert untimed(a["progress"]) == untimed(b["progress"])
+
+
+def test_resume_refuses_another_number_of_environments(tmp_path, capsys):
+    assert train(tmp_path / "run", "--total-steps", "40") == 0
+    record = json.loads((tmp_path / "run" / "config.json").read_text())
+    record["config"]["num_envs"] = 3
+    (tmp_path / "run" / "config.json").write_text(json.dumps(record))
+    assert train_main(["--resume", str(tmp_path / "run"), "--total-steps", "80", "--no-progress"]) == 1
+    assert "holds 2 environments' episodes, the config 3" in capsys.readouterr().err
+
+
+def test_bench_train_reports_figures_against_its_bound(capsys):
+    assert bench_main(["train", "--num-envs", "2", "--train-every", "4", "--steps", "40", "--rounds", "1",
+                       "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    actors, learner = res["actors_steps_per_s"], res["learner_updates_per_s"]
+    assert actors > 0 and learner > 0
+    assert res["bound_steps_per_s"] == pytest.approx(min(actors, 4 * learner))
+    assert res["in_turn_steps_per_s"] == pytest.approx(1 / (1 / actors + 1 / (4 * learner)))
+    for loop in ("overlapped", "sequential"):
+        assert res[f"{loop}_ratio"] == pytest.approx(res[f"{loop}_steps_per_s"] / res["bound_steps_per_s"])
+    assert res["auto_loop"] == "sequential"
