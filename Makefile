@@ -28,7 +28,7 @@ train: $(STAMP)
 	$(VPY) bin/train.py --variant ddqn $(ARGS)
 
 bench: $(STAMP)
-	$(VPY) bin/bench.py env
+	$(VPY) bin/bench.py all
 
 venv: $(STAMP)
 

@@ -91,19 +91,19 @@ def bench_actors(n: int = 2, steps: int = 600, progress=print) -> dict:
 
     from jax_mario.actors import KINDS, make_actors
     from jax_mario.env import make_env
-    from jax_mario.exploration import make_policy
+    from jax_mario.exploration import make_stepped_policy
     from jax_mario.networks import init_params, q_network
 
-    act = make_policy(q_network(5).apply)
+    act = make_stepped_policy(q_network(5).apply)
     params = init_params(jax.random.key(0), 5)
     key = jax.random.key(1)
 
     def run(actors, count: int) -> float:
         obs = actors.reset(seed=0)
-        act(params, obs, 1.0, key).block_until_ready()  # compile for this batch size
+        act(params, obs, 1.0, key, 0).block_until_ready()  # compile for this batch size
         start, t = time.perf_counter(), 0
         while t < steps:
-            actions = np.asarray(act(params, obs, 1.0, jax.random.fold_in(key, t)))
+            actions = np.asarray(act(params, obs, 1.0, key, t))
             _, obs, *_ = actors.step(actions)
             t += count
         return t / (time.perf_counter() - start)
@@ -133,11 +133,13 @@ def print_actors(res: dict) -> None:
     print(f"  faster: {res['best']}")
 
 
-def _steps_per_s(step, count, steps: int) -> float:
-    """Agent steps/s of ``step()`` (``count()`` reads the agent steps so far) over ``steps`` steps."""
+def _steps_per_s(step, count, steps: int, finish=lambda: None) -> float:
+    """Steps/s of ``step()`` (``count()`` reads the steps so far) over ``steps`` steps, ``finish()``
+    (waiting for work still in flight) inside the timing."""
     start, first = time.perf_counter(), count()
     while count() - first < steps:
         step()
+    finish()
     return (count() - first) / (time.perf_counter() - start)
 
 
@@ -154,15 +156,16 @@ def bench_train(n: int = 1, kind: str = "threads", train_every: int = 1, steps: 
     from jax_mario.actors import make_actors
     from jax_mario.config import Config
     from jax_mario.learner import update
-    from jax_mario.train import Trainer, make_environment, resolve_loop
+    from jax_mario.train import Trainer, make_environment
 
     loops = ("overlapped", "sequential")
     config = Config(num_envs=n, actors=kind, train_every=train_every, buffer_size=5000, learning_starts=64,
                     checkpoint_every=10**9)
     result = {"benchmark": "train", "device": str(jax.devices()[0]), "num_envs": n, "actors": kind,
-              "train_every": train_every, "steps": steps, "rounds": rounds, "auto_loop": resolve_loop("auto")}
+              "train_every": train_every, "steps": steps, "rounds": rounds}
     with tempfile.TemporaryDirectory() as tmp:
-        trainers = {loop: Trainer(config.replace(loop=loop), Path(tmp) / loop, progress_bar=False) for loop in loops}
+        trainers = {loop: Trainer(config.replace(loop=loop), Path(tmp) / loop, progress_bar=False)
+                    for loop in loops}
         for t in trainers.values():  # past learning_starts, every function compiled
             _steps_per_s(t.step, lambda t=t: t.p.steps, 200)
         ref = trainers["sequential"]
@@ -171,8 +174,7 @@ def bench_train(n: int = 1, kind: str = "threads", train_every: int = 1, steps: 
 
         def act_and_step():
             nonlocal obs
-            key = jax.random.fold_in(ref.act_key, actors_steps[0])
-            _, obs, *_ = actors.step(np.asarray(ref.act(ref.acting, obs, 0.02, key)))
+            _, obs, *_ = actors.step(np.asarray(ref.act(ref.acting, obs, 0.02, ref.act_key, actors_steps[0])))
             actors_steps[0] += n
 
         def learn():
@@ -182,22 +184,25 @@ def bench_train(n: int = 1, kind: str = "threads", train_every: int = 1, steps: 
             learner_steps[0] += 1
 
         actors_steps, learner_steps, state = [0], [0], ref.learner
-        best = {"actors_steps_per_s": 0.0, "learner_updates_per_s": 0.0, **{f"{loop}_steps_per_s": 0.0 for loop in loops}}
+        names = ["actors_steps_per_s", "learner_updates_per_s", *(f"{loop}_steps_per_s" for loop in loops)]
+        best = dict.fromkeys(names, 0.0)
+        updates = steps // (4 * train_every) + 10
         for r in range(rounds):
             figures = {"actors_steps_per_s": _steps_per_s(act_and_step, lambda: actors_steps[0], steps),
-                       "learner_updates_per_s": _steps_per_s(learn, lambda: learner_steps[0], steps // (4 * train_every) + 10)}
+                       "learner_updates_per_s": _steps_per_s(learn, lambda: learner_steps[0], updates)}
             for loop, t in trainers.items():
-                figures[f"{loop}_steps_per_s"] = _steps_per_s(t.step, lambda t=t: t.p.steps, steps)
-                jax.block_until_ready(t.learner.params)
+                figures[f"{loop}_steps_per_s"] = _steps_per_s(t.step, lambda t=t: t.p.steps, steps,
+                                                             lambda t=t: jax.block_until_ready(t.learner.params))
             best = {k: max(v, figures[k]) for k, v in best.items()}
             progress(f"  round {r + 1}/{rounds}: " + ", ".join(f"{k} {v:.1f}" for k, v in figures.items()))
         actors.close()
         for t in trainers.values():
             t.close()
     result.update(best)
-    result["bound_steps_per_s"] = min(best["actors_steps_per_s"], best["learner_updates_per_s"] * train_every)
+    learner_steps_per_s = best["learner_updates_per_s"] * train_every
+    result["bound_steps_per_s"] = min(best["actors_steps_per_s"], learner_steps_per_s)
     # Acting and learning one after the other on the same cores: the harmonic combination.
-    result["in_turn_steps_per_s"] = 1 / (1 / best["actors_steps_per_s"] + 1 / (best["learner_updates_per_s"] * train_every))
+    result["in_turn_steps_per_s"] = 1 / (1 / best["actors_steps_per_s"] + 1 / learner_steps_per_s)
     for loop in loops:
         result[f"{loop}_ratio"] = result[f"{loop}_steps_per_s"] / result["bound_steps_per_s"]
     return result
@@ -213,6 +218,6 @@ def print_train(res: dict) -> None:
     print(f"  the two in turn on the same cores      {res['in_turn_steps_per_s']:7.1f} agent steps/s   "
           f"ratio {res['in_turn_steps_per_s'] / res['bound_steps_per_s']:.2f}")
     for loop in ("overlapped", "sequential"):
-        chosen = "   <- --loop auto here" if res["auto_loop"] == loop else ""
+        chosen = "   (the default)" if loop == "overlapped" else "   (the paper's order)"
         print(f"  training loop, {loop:<10}              {res[f'{loop}_steps_per_s']:7.1f} agent steps/s   "
               f"ratio {res[f'{loop}_ratio']:.2f}{chosen}")

@@ -18,7 +18,7 @@ from jax_mario.learner import VARIANTS
 
 ENVIRONMENTS = ("mario", "corridor")
 REPLAYS = ("auto", "stacks", "frames")
-LOOPS = ("auto", "overlapped", "sequential")
+LOOPS = ("overlapped", "sequential")
 
 
 def _opt(default, help: str, choices=None, type=None):
@@ -74,9 +74,8 @@ class Config:
     num_envs: int = _opt(1, "environments stepped in parallel, each agent step of each one counted (the paper: 1)")
     actors: str = _opt("threads", "how several environments run: threads (nes-py releases the GIL) or one "
                        "subprocess each", ACTOR_KINDS)
-    loop: str = _opt("auto", "sequential: the paper's order, act, store, update; overlapped: act on the params "
-                     "from before the latest update call while it runs (acting lags one call); auto: overlapped "
-                     "where the learner has an accelerator, sequential on a CPU-only machine", LOOPS)
+    loop: str = _opt("overlapped", "overlapped: act on the params from before the latest update call while it "
+                     "runs (acting lags one call); sequential: the paper's order, act, store, update", LOOPS)
     # -- the run ---------------------------------------------------------------------------------
     run_dir: str | None = _opt(None, "where to write the run (default runs/<variant>-<world>-<stage>-"
                                "seed<seed>-<timestamp>)", type=str)

@@ -53,3 +53,13 @@ def make_policy(apply_fn: Callable) -> Callable:
         return jnp.where(explore, random_actions, jnp.argmax(q, axis=-1))
 
     return act
+
+
+def make_stepped_policy(apply_fn: Callable) -> Callable:
+    """``(params, obs, epsilon, key, step) -> actions``: :func:`make_policy`'s draws with the key
+    ``fold_in(key, step)``, folded inside the same jitted call: one dispatch per agent step.
+
+    Runs on the device its params and key are on.
+    """
+    act = make_policy(apply_fn)
+    return jax.jit(lambda params, obs, epsilon, key, step: act(params, obs, epsilon, jax.random.fold_in(key, step)))

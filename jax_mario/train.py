@@ -6,11 +6,9 @@ one batch) one update every ``train_every`` steps. With ``num_envs`` N, one loop
 acts for N environments at once (one batched forward pass) and counts N agent steps.
 
 The ``sequential`` loop is the paper's order, each action from the params of every
-update so far. The ``overlapped`` loop acts on the params as they were before the
-latest update call, so the update just dispatched (JAX dispatch is asynchronous) runs
-while the environments step: on an accelerator that hides acting behind learning. On a
-CPU-only machine both compete for the same cores, and ``auto`` (the default) keeps the
-paper's order there. Both are deterministic.
+update so far. The ``overlapped`` loop (the default) acts on the params as they were
+before the latest update call, so the update just dispatched (JAX dispatch is
+asynchronous) runs while the environments step. Both are deterministic.
 
 Stops at ``episodes`` or ``total_steps``, whichever comes first, writing a checkpoint
 every ``checkpoint_every`` agent steps and at the end. Ctrl-C or SIGTERM stops at the
@@ -37,7 +35,7 @@ from jax_mario.actors import make_actors
 from jax_mario.config import Config
 from jax_mario.corridor import Corridor
 from jax_mario.env import make_env
-from jax_mario.exploration import make_policy, make_schedule
+from jax_mario.exploration import make_schedule, make_stepped_policy
 from jax_mario.learner import Batch, create_state, update, update_many
 from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.progress import METRICS, Episode, Progress, all_finite, episode_row, metric_rows
@@ -77,13 +75,6 @@ def reserve_acting_device() -> None:
         pass
 
 
-def resolve_loop(loop: str) -> str:
-    """``auto``: overlapped where the learner has an accelerator, else the paper's sequential order."""
-    if loop != "auto":
-        return loop
-    return "sequential" if jax.default_backend() == "cpu" else "overlapped"
-
-
 def acting_device(loop: str):
     """Where the actors' forward passes run: beside the learner's update when overlapped (the
     host CPU, or its second device on a CPU-only machine), on the learner's device when sequential."""
@@ -102,7 +93,6 @@ class Trainer:
     """Owns a run's pieces; :meth:`run` trains until a budget is spent or a signal arrives."""
 
     def __init__(self, config: Config, run_dir: Path, resume: bool = False, progress_bar: bool = True):
-        config = config.replace(loop=resolve_loop(config.loop))  # config.json records the loop that ran
         self.config, self.run_dir, self.progress_bar = config, Path(run_dir), progress_bar
         probe = make_environment(config)  # the spaces, before the actors exist (they may be subprocesses)
         num_actions, obs_shape = int(probe.action_space.n), probe.observation_space.shape
@@ -115,7 +105,7 @@ class Trainer:
         self.act_key = jax.device_put(act_key, self.act_device)
         self.acting = jax.device_put(self.learner.params, self.act_device)  # what the actors act on
         self.replay = make_replay(config, obs_shape)
-        self.act = make_policy(self.learner.apply_fn)
+        self.act = make_stepped_policy(self.learner.apply_fn)
         self.schedule = make_schedule(config.epsilon_schedule, config.epsilon_start, config.epsilon_end,
                                       config.epsilon_decay, config.epsilon_steps)
         self.actors = make_actors(config.actors, functools.partial(make_environment, config), config.num_envs,
@@ -190,8 +180,7 @@ class Trainer:
         """One agent step of every environment, and the updates that fall due."""
         c, p = self.config, self.p
         epsilon = epsilon_at(c, self.schedule, p)
-        key = jax.random.fold_in(self.act_key, p.steps)
-        actions = np.asarray(self.act(self.acting, jax.device_put(self.obs, self.act_device), epsilon, key))
+        actions = np.asarray(self.act(self.acting, self.obs, epsilon, self.act_key, p.steps))
         next_obs, obs, rewards, terminated, truncated, infos = self.actors.step(actions)
         for i, e in enumerate(p.envs):
             # Only a real end (death, flag) stops bootstrapping; a truncated state still has a value.

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jax_mario.exploration import linear_epsilon, make_policy, make_schedule, paper_epsilon
+from jax_mario.exploration import linear_epsilon, make_policy, make_schedule, make_stepped_policy, paper_epsilon
 from jax_mario.networks import QNetwork, init_params
 
 # A tiny Q-function for the statistics: every state has the same Q-values, argmax 2.
@@ -45,6 +45,15 @@ def test_keys_decide_the_draw():
     obs = jnp.zeros((256, 1))
     a1, a2, a3 = (act(FIXED_Q, obs, 1.0, jax.random.key(k)) for k in (5, 5, 6))
     assert jnp.array_equal(a1, a2) and not jnp.array_equal(a1, a3)
+
+
+def test_the_stepped_policy_draws_with_the_folded_key():
+    act, stepped = make_policy(fixed_q), make_stepped_policy(fixed_q)
+    obs, key = jnp.zeros((256, 1)), jax.random.key(7)
+    for step in (0, 1, 12345):
+        expected = act(FIXED_Q, obs, 0.5, jax.random.fold_in(key, step))
+        assert jnp.array_equal(stepped(FIXED_Q, obs, 0.5, key, step), expected)
+    assert not jnp.array_equal(stepped(FIXED_Q, obs, 0.5, key, 1), stepped(FIXED_Q, obs, 0.5, key, 2))
 
 
 def test_paper_schedule():

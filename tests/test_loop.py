@@ -4,6 +4,8 @@ overlapped, exact resume of all of it, and the train benchmark's arithmetic."""
 
 import csv
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import jax
@@ -18,6 +20,7 @@ from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.learner import create_state
 from jax_mario.train import Trainer
 
+ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--buffer-size", "300", "--stall-steps", "8", "--train-every", "2", "--target-every", "50",
          "--no-progress", "--seed", "1", "--checkpoint-every", "1000", "--num-envs", "2"]
 TIMING_COLUMNS = {"wall_seconds", "steps_per_s"}
@@ -43,7 +46,20 @@ def test_threads_and_processes_give_the_same_run(tmp_path):
     a, b = rows(tmp_path / "threads"), rows(tmp_path / "processes")
     assert len(a) >= 3 and a == b
     assert sum(int(r["length"]) for r in a) <= 400 and int(a[-1]["agent_steps"]) <= 400
-    assert (tmp_path / "threads" / "params.msgpack").read_bytes() == (tmp_path / "processes" / "params.msgpack").read_bytes()
+    params = [(tmp_path / kind / "params.msgpack").read_bytes() for kind in ("threads", "processes")]
+    assert params[0] == params[1]
+
+
+def test_the_run_does_not_depend_on_a_second_cpu_device(tmp_path):
+    # In this process the overlapped loop acts on a second CPU device (conftest); a process
+    # whose JAX started first has one device, shared by acting and learning.
+    assert train(tmp_path / "two", "--total-steps", "200") == 0
+    code = ("import sys, jax; assert len(jax.devices()) == 1; from jax_mario.cli import train_main; "
+            "sys.exit(train_main(sys.argv[1:]))")
+    subprocess.run([sys.executable, "-c", code, *SMALL, "--run-dir", str(tmp_path / "one"), "--total-steps", "200"],
+                   cwd=ROOT, check=True, capture_output=True)
+    assert rows(tmp_path / "one") == rows(tmp_path / "two") and len(rows(tmp_path / "one")) >= 1
+    assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "two" / "params.msgpack").read_bytes()
 
 
 def test_two_environments_keep_their_transitions_apart(tmp_path):
@@ -86,13 +102,6 @@ def test_acting_params_lag_one_update_call_when_overlapped(tmp_path, loop):
         t.close()
 
 
-def test_auto_loop_is_sequential_on_the_cpu(tmp_path):
-    t = Trainer(Config(env="corridor", buffer_size=100), tmp_path / "run", progress_bar=False)
-    t.close()
-    assert t.config.loop == "sequential"
-    assert json.loads((tmp_path / "run" / "config.json").read_text())["config"]["loop"] == "sequential"
-
-
 def test_resume_equals_one_go_with_two_environments_overlapped(tmp_path):
     one, split = tmp_path / "one", tmp_path / "split"
     flags = ("--loop", "overlapped", "--n-step", "2", "--replay", "frames")
@@ -132,4 +141,3 @@ def test_bench_train_reports_figures_against_its_bound(capsys):
     assert res["in_turn_steps_per_s"] == pytest.approx(1 / (1 / actors + 1 / (4 * learner)))
     for loop in ("overlapped", "sequential"):
         assert res[f"{loop}_ratio"] == pytest.approx(res[f"{loop}_steps_per_s"] / res["bound_steps_per_s"])
-    assert res["auto_loop"] == "sequential"
