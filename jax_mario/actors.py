@@ -12,12 +12,17 @@ ended is reset at once) and the true next observations, which the replay buffer 
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 from concurrent.futures import ThreadPoolExecutor
 from multiprocessing import shared_memory
 
 import numpy as np
 
 KINDS = ("threads", "processes")
+
+
+class ActorError(RuntimeError):
+    """An environment's worker process died; the caller's state is as of the last full step."""
 
 
 def _step_one(env, action):
@@ -75,6 +80,9 @@ class ThreadActors:
 
 def _worker(make_env, shm_name: str, index: int, shape, conn) -> None:
     """A subprocess's loop: step on request, write both stacks into shared memory, reply with the rest."""
+    # Ctrl-C reaches the whole process group: the parent stops at a step boundary, checkpoints
+    # and then closes the workers, which must still be there to answer.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     shm = shared_memory.SharedMemory(name=shm_name)
     slots = np.ndarray((2, *shape), np.uint8, buffer=shm.buf, offset=index * 2 * int(np.prod(shape)))
     env = make_env()
@@ -115,33 +123,40 @@ class ProcessActors:
             self.conns.append(parent)
             self.procs.append(proc)
 
+    def _ask(self, requests: dict[int, tuple]) -> list:
+        """Send each worker its request, then collect the replies in order."""
+        try:
+            if all(self.procs[i].is_alive() for i in requests):  # else fail before writing to a closed pipe
+                for i, request in requests.items():
+                    self.conns[i].send(request)
+                return [self.conns[i].recv() for i in requests]
+        except (EOFError, OSError):
+            pass
+        dead = [f"{i} (exit code {p.exitcode})" for i, p in enumerate(self.procs) if not p.is_alive()]
+        raise ActorError(f"environment worker process {', '.join(dead) or '?'} died")
+
     def reset(self, seed: int | None = None) -> np.ndarray:
-        for i, conn in enumerate(self.conns):
-            conn.send(("reset", _seed(seed, i)))
-        for conn in self.conns:
-            conn.recv()
+        self._ask({i: ("reset", _seed(seed, i)) for i in range(self.n)})
         return self.slots[:, 1].copy()
 
     def replay(self, index: int, seed: int | None, actions) -> np.ndarray:
-        self.conns[index].send(("replay", (_seed(seed, index), [int(a) for a in actions])))
-        self.conns[index].recv()
+        self._ask({index: ("replay", (_seed(seed, index), [int(a) for a in actions]))})
         return self.slots[index, 1].copy()
 
     def step(self, actions):
-        for conn, a in zip(self.conns, actions):
-            conn.send(("step", int(a)))
-        replies = [conn.recv() for conn in self.conns]
+        replies = self._ask({i: ("step", int(a)) for i, a in enumerate(actions)})
         rewards, term, trunc, infos = zip(*replies)
         return (self.slots[:, 0].copy(), self.slots[:, 1].copy(), np.array(rewards), np.array(term),
                 np.array(trunc), list(infos))
 
     def close(self) -> None:
         """Stop the workers and free the shared memory; closing again does nothing."""
-        for conn in self.conns:
-            try:
-                conn.send(("close", None))
-            except (BrokenPipeError, OSError):  # the worker is gone already
-                pass
+        for conn, proc in zip(self.conns, self.procs):
+            if proc.is_alive():
+                try:
+                    conn.send(("close", None))
+                except OSError:  # it died just now
+                    pass
         for proc in self.procs:
             proc.join(timeout=10)
             if proc.is_alive():

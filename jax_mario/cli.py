@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from jax_mario import rundir
+from jax_mario.actors import ActorError
 from jax_mario.checkpoint import CheckpointError
 from jax_mario.config import Config, add_config_flags
 
@@ -67,7 +68,7 @@ def train_main(argv: list[str] | None = None) -> int:
     print(f"config: {config}\ndevice: {rundir.device_description()}\nrun directory: {run_dir}", file=sys.stderr)
     try:
         trainer = Trainer(config, run_dir, resume=resume is not None, progress_bar=progress_bar)
-    except (CheckpointError, MemoryError) as e:
+    except (CheckpointError, MemoryError, ActorError) as e:
         return _fail(str(e))
     replay = trainer.replay
     print(f"replay buffer: {replay.capacity:,} transitions, {replay.nbytes / 1e9:.2f} GB of preallocated arrays",

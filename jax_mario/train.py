@@ -31,7 +31,7 @@ from tensorboardX import SummaryWriter
 from tqdm import tqdm
 
 from jax_mario import checkpoint, rundir
-from jax_mario.actors import make_actors
+from jax_mario.actors import ActorError, make_actors
 from jax_mario.config import Config
 from jax_mario.corridor import Corridor
 from jax_mario.env import make_env
@@ -255,10 +255,16 @@ class Trainer:
         bar = tqdm(total=c.episodes, initial=p.episodes, unit="ep", disable=not self.progress_bar,
                    dynamic_ncols=True, file=sys.stderr)
         last_bar = (time.perf_counter(), p.steps, p.episodes)
+        failure = None
         try:
             while self._budget_left() and self.stop_signal is None and not self._nonfinite:
                 before = p.steps
-                self.step()
+                try:
+                    self.step()
+                except ActorError as e:
+                    # Nothing of the failed step was applied: checkpoint the last full one.
+                    failure = e
+                    break
                 if p.steps // c.checkpoint_every > before // c.checkpoint_every:
                     self.save()
                 if p.episodes != last_bar[2]:
@@ -274,6 +280,10 @@ class Trainer:
             if self._nonfinite:
                 print(f"error: the loss became NaN or infinite by agent step {p.steps}; stopped. The last good "
                       f"checkpoint in {self.run_dir / 'checkpoint'} is kept.", file=sys.stderr)
+                return 1
+            if failure is not None:
+                print(f"error: {failure} at agent step {p.steps}; stopped with a checkpoint. Resume with: "
+                      f"python bin/train.py --resume {self.run_dir}", file=sys.stderr)
                 return 1
         finally:
             bar.close()

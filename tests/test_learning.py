@@ -49,3 +49,12 @@ def test_k_updates_per_call_still_learn(tmp_path):
     assert Trainer(config, tmp_path / "k4", progress_bar=False).run() == 0
     params = load_params(tmp_path / "k4" / "params.msgpack", num_actions=2)
     assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
+
+
+@pytest.mark.parametrize("loop", ["overlapped", "sequential"])
+def test_two_environments_learn_with_either_loop(tmp_path, loop):
+    """The same 1,000 agent steps from two environments (500 each) learn the corridor too."""
+    config = corridor_config("ddqn", tmp_path / loop).replace(num_envs=2, loop=loop)
+    assert Trainer(config, tmp_path / loop, progress_bar=False).run() == 0
+    params = load_params(tmp_path / loop / "params.msgpack", num_actions=2)
+    assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN

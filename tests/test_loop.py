@@ -4,8 +4,11 @@ overlapped, exact resume of all of it, and the train benchmark's arithmetic."""
 
 import csv
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import jax
@@ -141,3 +144,42 @@ def test_bench_train_reports_figures_against_its_bound(capsys):
     assert res["in_turn_steps_per_s"] == pytest.approx(1 / (1 / actors + 1 / (4 * learner)))
     for loop in ("overlapped", "sequential"):
         assert res[f"{loop}_ratio"] == pytest.approx(res[f"{loop}_steps_per_s"] / res["bound_steps_per_s"])
+
+
+def test_ctrl_c_with_process_actors_checkpoints_and_resumes(tmp_path):
+    """A terminal's Ctrl-C reaches the whole process group, workers included: the run must
+    still stop at a step boundary with a checkpoint, and resume from it."""
+    d = tmp_path / "run"
+    cmd = [sys.executable, str(ROOT / "bin" / "train.py"), *SMALL, "--actors", "processes", "--run-dir", str(d),
+           "--total-steps", "100000"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + 180
+    while time.time() < deadline and not ((d / "episodes.csv").exists() and len(rows(d)) >= 1):
+        time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert f"--resume {d}" in err
+    stopped = int((d / "checkpoint" / "latest").read_text().split("-")[1])
+    assert 0 < stopped < 100000
+    assert train_main(["--resume", str(d), "--total-steps", str(stopped + 20), "--no-progress"]) == 0
+    assert (d / "checkpoint" / "latest").read_text() == f"step-{stopped + 20:010d}"
+
+
+def test_a_dead_worker_stops_the_run_with_a_checkpoint_that_resumes_exactly(tmp_path, capsys):
+    config = Config(num_envs=2, actors="processes", buffer_size=300, stall_steps=8, train_every=2, target_every=50,
+                    total_steps=160, checkpoint_every=10**6, seed=1)
+    assert Trainer(config, tmp_path / "one", progress_bar=False).run() == 0
+
+    t = Trainer(config, tmp_path / "split", progress_bar=False)
+    for _ in range(40):
+        t.step()
+    t.actors.procs[1].kill()
+    t.actors.procs[1].join()
+    assert t.run() == 1
+    err = capsys.readouterr().err
+    assert "environment worker process 1 (exit code -9) died at agent step 80" in err and "--resume" in err
+    assert (tmp_path / "split" / "checkpoint" / "latest").read_text() == "step-0000000080"
+    assert Trainer(config, tmp_path / "split", resume=True, progress_bar=False).run() == 0
+    assert rows(tmp_path / "one") == rows(tmp_path / "split")
+    assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "split" / "params.msgpack").read_bytes()
