@@ -145,7 +145,8 @@ class Trainer:
         # included, came back from the checkpoint.
         self.obs = np.stack([self.actors.replay(i, c.seed, e.actions) for i, e in enumerate(self.p.envs)])
         saved = loaded["arrays"].get("obs")
-        if saved is not None and not np.array_equal(saved.reshape(self.obs.shape), self.obs):
+        if saved is not None and (saved.size != self.obs.size or
+                                  not np.array_equal(saved.reshape(self.obs.shape), self.obs)):
             raise checkpoint.CheckpointError(
                 f"{self.run_dir}/checkpoint: replaying the episodes under way did not reproduce their observations "
                 "(another emulator version?)")

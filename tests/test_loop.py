@@ -1,8 +1,10 @@
 """Several environments and the two loops, on the real emulator: the same run whichever way
 the actors run, transitions kept apart per environment, acting one update call behind when
-overlapped, exact resume of all of it, and the train benchmark's arithmetic."""
+overlapped, exact resume of all of it (after Ctrl-C and after a dead worker too), and the
+train benchmark's arithmetic."""
 
 import csv
+import dataclasses
 import json
 import os
 import signal
@@ -183,3 +185,15 @@ def test_a_dead_worker_stops_the_run_with_a_checkpoint_that_resumes_exactly(tmp_
     assert Trainer(config, tmp_path / "split", resume=True, progress_bar=False).run() == 0
     assert rows(tmp_path / "one") == rows(tmp_path / "split")
     assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "split" / "params.msgpack").read_bytes()
+
+
+def test_progress_reads_the_single_environment_layout_of_older_checkpoints():
+    from jax_mario.progress import Episode, Progress
+
+    old = {"steps": 7, "episodes": 1, "updates": 3, "wall": 2.5, "csv_rows": 1, "recent_rewards": [4.0],
+           "recent_wins": [0], "actions": [1, 3], "reward": 6.0, "max_x": 60, "metrics": [[0.5, 1.0, 0.2]],
+           "episode_wall": 1.5}
+    p = Progress.from_dict(old)
+    assert p.envs == [Episode(actions=[1, 3], reward=6.0, max_x=60, metrics=[[0.5, 1.0, 0.2]], wall=1.5)]
+    assert (p.steps, p.updates, p.recent_rewards) == (7, 3, [4.0])
+    assert Progress.from_dict(dataclasses.asdict(p)) == p
