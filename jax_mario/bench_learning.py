@@ -19,6 +19,7 @@ LEARN_SETTINGS = {
     "target_every": 500,           # updates, = 2,000 agent steps at train_every 4
     "learning_starts": 2000,
     "stall_steps": 100,            # end episodes stuck in front of a pipe after 100 steps
+    "loop": "sequential",          # the order runs A and B in the README were measured with
 }
 
 
