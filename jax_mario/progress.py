@@ -21,9 +21,7 @@ class Episode:
     actions: list = field(default_factory=list)
     reward: float = 0.0
     max_x: int = 0
-    # (loss, q_mean, td_abs) of the updates made during the episode: device arrays, one
-    # tuple per jitted call, until :func:`metric_rows` brings them to the host as rows
-    metrics: list = field(default_factory=list)
+    metrics: list = field(default_factory=list)  # [loss, q_mean, td_abs] of each update during it
     wall: float = 0.0  # training seconds when it began
 
     def take(self, action: int, reward: float, x_pos: int) -> None:

@@ -127,6 +127,7 @@ class Trainer:
         self.tb = SummaryWriter(logdir=str(self.run_dir / "tb"))
         self.stop_signal = None
         self._nonfinite = False
+        self._pending = []  # metrics of the update calls not yet brought to the host
         self._t0, self._wall0 = time.perf_counter(), self.p.wall
 
     # -- checkpoints ------------------------------------------------------------------------
@@ -152,10 +153,13 @@ class Trainer:
                 "(another emulator version?)")
 
     def _finite(self) -> bool:
-        """Bring the episodes' metrics to the host as rows of floats (one per update); all finite?"""
+        """Bring the metrics of the calls since the last time to the host, as rows of floats (one
+        per update) added to every episode under way (each saw those updates); all finite?"""
+        rows = metric_rows(self._pending)
+        self._pending = []
         for e in self.p.envs:
-            e.metrics = metric_rows(e.metrics)
-        return all(all_finite(e.metrics) for e in self.p.envs)
+            e.metrics.extend(rows)
+        return all_finite(rows)
 
     def save(self) -> None:
         """Checkpoint and params export, unless the loss went non-finite since the last one."""
@@ -214,8 +218,7 @@ class Trainer:
                 batches = [self.replay.sample(c.batch_size) for _ in range(k)]
                 self.learner, m = update_many(self.learner, Batch(*(np.stack(x) for x in zip(*batches))))
             p.updates += k
-            for e in p.envs:  # every episode under way saw this update
-                e.metrics.append(tuple(m[name] for name in METRICS))
+            self._pending.append(tuple(m[name] for name in METRICS))  # on the device until _finite
         if c.loop == "sequential":
             self.acting = self.learner.params  # on the learner's device already
 
