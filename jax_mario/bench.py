@@ -11,7 +11,6 @@ import json
 import sys
 import time
 
-
 import numpy as np
 
 from jax_mario import bench_throughput as throughput

@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 
+
 def _time_per_call(fn, calls: int) -> float:
     """Seconds per call of ``fn`` (which blocks until its result is ready), best of three rounds."""
     best = np.inf
@@ -109,12 +110,12 @@ def bench_actors(n: int = 2, steps: int = 600, progress=print) -> dict:
         return t / (time.perf_counter() - start)
 
     result = {"benchmark": "actors", "num_envs": n, "steps": steps}
-    with_one = make_actors("threads", functools.partial(make_env), 1)
+    with_one = make_actors("threads", make_env, 1)
     result["one_env_steps_per_s"] = run(with_one, 1)
     with_one.close()
     progress(f"  1 environment: {result['one_env_steps_per_s']:.0f} agent steps/s")
     for kind in KINDS:
-        actors = make_actors(kind, functools.partial(make_env), n)
+        actors = make_actors(kind, make_env, n)
         result[f"{kind}_steps_per_s"] = run(actors, n)
         actors.close()
         result[f"{kind}_ratio"] = result[f"{kind}_steps_per_s"] / result["one_env_steps_per_s"]

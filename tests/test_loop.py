@@ -3,7 +3,6 @@ the actors run, transitions kept apart per environment, acting one update call b
 overlapped, exact resume of all of it (after Ctrl-C and after a dead worker too), and the
 train benchmark's arithmetic."""
 
-import csv
 import dataclasses
 import json
 import os
@@ -11,7 +10,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import jax
 import numpy as np
@@ -25,19 +23,18 @@ from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.learner import create_state
 from jax_mario.train import Trainer
 
-ROOT = Path(__file__).resolve().parents[1]
-SMALL = ["--buffer-size", "300", "--stall-steps", "8", "--train-every", "2", "--target-every", "50",
-         "--no-progress", "--seed", "1", "--checkpoint-every", "1000", "--num-envs", "2"]
-TIMING_COLUMNS = {"wall_seconds", "steps_per_s"}
+import runs
+from runs import ROOT
+
+SMALL = [*runs.SMALL, "--checkpoint-every", "1000", "--num-envs", "2"]
 
 
 def train(run_dir, *flags) -> int:
-    return train_main([*SMALL, "--run-dir", str(run_dir), *flags])
+    return runs.train(run_dir, *flags, small=SMALL)
 
 
 def rows(run_dir):
-    with open(Path(run_dir) / "episodes.csv", newline="") as f:
-        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
+    return runs.untimed(runs.rows(run_dir))
 
 
 def same_tree(a, b) -> bool:

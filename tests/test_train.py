@@ -1,6 +1,5 @@
 """The training program on the real emulator: run directory, export, exact resume, faults."""
 
-import csv
 import json
 import re
 import shutil
@@ -24,22 +23,7 @@ from jax_mario.plot import trailing_mean
 from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.replay import ReplayBuffer
 from jax_mario.rundir import CSV_COLUMNS
-
-ROOT = Path(__file__).resolve().parents[1]
-# Small and quick: a 300-transition buffer, episodes cut after 8 steps without progress.
-SMALL = ["--buffer-size", "300", "--stall-steps", "8", "--train-every", "2", "--target-every", "50",
-         "--no-progress", "--seed", "1"]
-TIMING_COLUMNS = {"wall_seconds", "steps_per_s"}
-
-
-def train(run_dir, *flags) -> int:
-    return train_main([*SMALL, "--run-dir", str(run_dir), *flags])
-
-
-def rows(run_dir):
-    with open(Path(run_dir) / "episodes.csv", newline="") as f:
-        return list(csv.DictReader(f))
-
+from runs import ROOT, SMALL, rows, train, untimed
 
 def learner_and_replay(run_dir, variant="ddqn", buffer=300, replay="stacks"):
     state = create_state(jax.random.key(0), 5, variant=variant, target_every=50)
@@ -98,11 +82,10 @@ def test_resume_equals_one_go(tmp_path, replay):
     assert mid["progress"]["envs"][0]["actions"], "the checkpoint should fall inside an episode"
     assert train_main(["--resume", str(split), "--total-steps", "240", "--no-progress"]) == 0
 
-    a, b = rows(one), rows(split)
+    a, b = untimed(rows(one)), untimed(rows(split))
     assert len(a) == len(b) >= 2
     for ra, rb in zip(a, b):
-        assert {k: v for k, v in ra.items() if k not in TIMING_COLUMNS} == \
-            {k: v for k, v in rb.items() if k not in TIMING_COLUMNS}
+        assert ra == rb
     assert (one / "params.msgpack").read_bytes() == (split / "params.msgpack").read_bytes()
     la, _ = learner_and_replay(one, replay=replay)
     lb, _ = learner_and_replay(split, replay=replay)
