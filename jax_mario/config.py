@@ -19,6 +19,8 @@ from jax_mario.learner import VARIANTS
 ENVIRONMENTS = ("mario", "corridor")
 REPLAYS = ("auto", "stacks", "frames")
 LOOPS = ("overlapped", "sequential")
+PRIORITIES = ("none", "proportional")
+RESTARTS = ("none", "frontier")
 
 
 def _opt(default, help: str, choices=None, type=None):
@@ -70,6 +72,23 @@ class Config:
     buffer_size: int = _opt(30_000, "replay capacity in transitions (30,000 take 1.7 GB as stacks)")
     replay: str = _opt("auto", "stacks: state and next state stored whole (the paper); frames: each frame "
                        "once, 7.5x leaner; auto: frames above 100,000 transitions", REPLAYS)
+    # -- levers beyond the paper, all off by default --------------------------------------------
+    dueling: bool = _opt(False, "dueling head (Wang et al. 2016): value and advantage streams of 512 units, "
+                         "Q = V + A - mean_a A")
+    priority: str = _opt("none", "replay sampling: none (uniform, the paper) or proportional to |TD error| ** "
+                         "alpha (Schaul et al. 2016)", PRIORITIES)
+    priority_alpha: float = _opt(0.6, "prioritized replay: how much the |TD error| shapes sampling (0 = uniform)")
+    priority_beta: float = _opt(0.4, "prioritized replay: initial importance-sampling exponent, annealed "
+                                "linearly to 1 over --priority-beta-steps")
+    priority_beta_steps: int | None = _opt(None, "agent steps over which beta reaches 1 (default: --total-steps, "
+                                           "or 1,000,000 without one)", type=int)
+    priority_eps: float = _opt(1e-6, "prioritized replay: added to |TD error| so no transition has priority 0")
+    restarts: str = _opt("none", "episode starts: none (the level start, the paper) or frontier (with "
+                         "--restart-prob, from a cell of an archive of states reached before, Go-Explore's "
+                         "return-then-explore)", RESTARTS)
+    restart_prob: float = _opt(0.5, "frontier restarts: probability that an episode starts from the archive")
+    restart_cell: int = _opt(32, "frontier restarts: width in x_pos pixels of an archive cell")
+    restart_every: int = _opt(8, "frontier restarts: agent steps between save points of an episode")
     # -- acting ------------------------------------------------------------------------------------
     num_envs: int = _opt(1, "environments stepped in parallel, each agent step of each one counted (the paper: 1)")
     actors: str = _opt("threads", "how several environments run: threads (nes-py releases the GIL) or one "
@@ -89,9 +108,10 @@ class Config:
                 raise ValueError(f"invalid --{_flag(f.name)} {value!r}: valid choices are {shown}")
         for name in ("frame_skip", "frame_stack", "episodes", "batch_size", "target_every", "train_every", "n_step",
                      "updates_per_call",
-                     "num_envs", "buffer_size", "checkpoint_every", "epsilon_steps"):
+                     "num_envs", "buffer_size", "checkpoint_every", "epsilon_steps", "restart_cell",
+                     "restart_every"):
             _require(name, getattr(self, name) >= 1, "must be >= 1")
-        for name in ("stall_steps", "total_steps"):
+        for name in ("stall_steps", "total_steps", "priority_beta_steps"):
             value = getattr(self, name)
             _require(name, value is None or value >= 1, "must be >= 1")
         _require("learning_starts", self.learning_starts >= 0, "must be >= 0")
@@ -102,6 +122,11 @@ class Config:
         for name in ("epsilon_start", "epsilon_end"):
             _require(name, 0 <= getattr(self, name) <= 1, "must be in [0, 1]")
         _require("buffer_size", self.buffer_size >= self.batch_size, "must hold at least one batch")
+        _require("priority_alpha", self.priority_alpha >= 0, "must be >= 0")
+        _require("priority_beta", 0 <= self.priority_beta <= 1, "must be in [0, 1]")
+        _require("priority_eps", self.priority_eps > 0, "must be > 0")
+        _require("restart_prob", 0 <= self.restart_prob <= 1, "must be in [0, 1]")
+        _require("dueling", isinstance(self.dueling, bool), "must be true or false")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -134,6 +159,10 @@ def _require(name: str, ok: bool, why: str) -> None:
 def add_config_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per Config field; a flag not given is absent from the parsed namespace."""
     for f in dataclasses.fields(Config):
+        if isinstance(f.default, bool):  # --dueling / --no-dueling
+            parser.add_argument(f"--{_flag(f.name)}", dest=f.name, action=argparse.BooleanOptionalAction,
+                                default=argparse.SUPPRESS, help=f"{f.metadata['help']} (default: {f.default})")
+            continue
         kind = f.metadata["type"] or type(f.default)
         parser.add_argument(
             f"--{_flag(f.name)}", dest=f.name, type=kind, choices=f.metadata["choices"],

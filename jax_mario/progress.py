@@ -23,6 +23,8 @@ class Episode:
     max_x: int = 0
     metrics: list = field(default_factory=list)  # [loss, q_mean, td_abs] of each update during it
     wall: float = 0.0  # training seconds when it began
+    start_x_pos: int = 0  # where it began: the level start, or an archived cell (frontier restarts)
+    restarted: bool = False  # began from the archive, not the level start: never counted as a win
 
     def take(self, action: int, reward: float, x_pos: int) -> None:
         self.actions.append(int(action))
@@ -76,4 +78,5 @@ def episode_row(p: Progress, e: Episode, info: dict, epsilon: float, now: float)
             "reward": e.reward, "max_x_pos": e.max_x, "end_x_pos": int(info["x_pos"]),
             "flag_get": int(bool(info["flag_get"])), "length": len(e.actions), "epsilon": epsilon,
             "mean_loss": float(means[0]), "mean_q": float(means[1]), "mean_abs_td": float(means[2]),
-            "steps_per_s": round(len(e.actions) / max(now - e.wall, 1e-9), 2)}
+            "steps_per_s": round(len(e.actions) / max(now - e.wall, 1e-9), 2), "start_x_pos": e.start_x_pos,
+            "restarted": int(e.restarted)}

@@ -25,7 +25,7 @@ from jax_mario.checkpoint import CheckpointError, atomic_write
 from jax_mario.config import Config
 
 CSV_COLUMNS = ("episode", "agent_steps", "wall_seconds", "reward", "max_x_pos", "end_x_pos", "flag_get", "length",
-               "epsilon", "mean_loss", "mean_q", "mean_abs_td", "steps_per_s")
+               "epsilon", "mean_loss", "mean_q", "mean_abs_td", "steps_per_s", "start_x_pos", "restarted")
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "gymnasium", "gym-super-mario-bros", "nes-py", "numpy")
 
 
@@ -105,4 +105,5 @@ def read_episodes(run_dir: Path) -> dict:
         raise CheckpointError(f"{path}: no such file (is {run_dir} a run directory?)")
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
-    return {c: [float(r[c]) for r in rows] for c in CSV_COLUMNS}
+    # Logs written before frontier restarts lack their columns: every episode began at the level start.
+    return {c: [float(r[c]) if c in r else 0.0 for r in rows] for c in CSV_COLUMNS}
