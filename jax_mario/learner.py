@@ -35,7 +35,8 @@ class Batch(NamedTuple):
     """A batch of transitions (s, a, r, s', done, n): uint8 stacks, int32 actions, float32 rewards and done.
 
     ``horizon`` is how many rewards ``reward`` sums (n-step returns): the bootstrap is
-    discounted by gamma ** horizon. One-step transitions have horizon 1.
+    discounted by gamma ** horizon. One-step transitions have horizon 1. ``weight`` holds
+    importance-sampling weights (prioritized replay) for the Huber loss; None is uniform.
     """
 
     obs: jax.Array
@@ -44,6 +45,7 @@ class Batch(NamedTuple):
     next_obs: jax.Array
     done: jax.Array
     horizon: jax.Array
+    weight: jax.Array | None = None
 
 
 class LearnerState(train_state.TrainState):
@@ -120,10 +122,17 @@ def td_targets(state: LearnerState, batch: Batch) -> jax.Array:
 
 
 def loss_fn(params, state: LearnerState, batch: Batch, y: jax.Array):
-    """Mean Huber loss of Q(s, a; params) against the targets y, and the taken actions' Q."""
+    """Mean Huber loss of Q(s, a; params) against the targets y, and the taken actions' Q.
+
+    With importance weights w (Schaul et al. 2016, Algorithm 1, line 12) the mean is of
+    w_i times each sample's loss; without them, of the losses alone (the paper).
+    """
     q = state.apply_fn(params, batch.obs)
     q_taken = jnp.take_along_axis(q, batch.action[:, None].astype(jnp.int32), axis=-1)[:, 0]
-    return huber(q_taken - y, state.huber_delta).mean(), q_taken
+    losses = huber(q_taken - y, state.huber_delta)
+    if batch.weight is not None:
+        losses = batch.weight * losses
+    return losses.mean(), q_taken
 
 
 @jax.jit
@@ -132,7 +141,8 @@ def update(state: LearnerState, batch: Batch) -> tuple[LearnerState, dict]:
 
     After the n-th update, if n is a multiple of ``target_every``, the target params
     are the online params just produced (variants with a target network).
-    Metrics: loss, mean Q of the taken actions, mean |TD error|, gradient norm.
+    Metrics: loss, mean Q of the taken actions, mean |TD error|, gradient norm, and each
+    sample's |TD error| (``abs_td``, shape (B,): the new priorities of prioritized replay).
     """
     y = td_targets(state, batch)
     (loss, q_taken), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params, state, batch, y)
@@ -141,11 +151,13 @@ def update(state: LearnerState, batch: Batch) -> tuple[LearnerState, dict]:
         new = new.replace(
             target_params=optax.periodic_update(new.params, state.target_params, new.step, state.target_every)
         )
+    abs_td = jnp.abs(y - q_taken)
     metrics = {
         "loss": loss,
         "q_mean": q_taken.mean(),
-        "td_abs": jnp.abs(y - q_taken).mean(),
+        "td_abs": abs_td.mean(),
         "grad_norm": optax.tree.norm(grads),
+        "abs_td": abs_td,
     }
     return new, metrics
 
