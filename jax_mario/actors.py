@@ -40,6 +40,15 @@ def _replay(env, seed: int | None, actions) -> np.ndarray:
     return obs
 
 
+def _restore(env, saves: dict, key, path):
+    """Return env to the save state ``saves[key]``, or, if this process has none, to the end of
+    ``path`` by replaying it from the level start (and keep that state); ``(obs, info)``."""
+    if key not in saves:
+        _replay(env, None, path)
+        saves[key] = env.snapshot()
+    return env.restore(saves[key])
+
+
 def _seed(seed: int | None, index: int) -> int | None:
     return None if seed is None else seed + index
 
@@ -50,6 +59,18 @@ class ThreadActors:
     def __init__(self, make_env, n: int):
         self.envs = [make_env() for _ in range(n)]
         self.pool = ThreadPoolExecutor(max_workers=n) if n > 1 else None
+        self.saves = {}  # save states by key (frontier restarts), shared: the threads are one process
+
+    def save(self, index: int, key) -> None:
+        """Keep environment ``index``'s current state (between steps) under ``key``."""
+        self.saves[key] = self.envs[index].snapshot()
+
+    def forget(self, index: int, key) -> None:
+        self.saves.pop(key, None)
+
+    def restore(self, index: int, key, path):
+        """Put environment ``index`` in the state saved under ``key`` (see :func:`_restore`); ``(obs, info)``."""
+        return _restore(self.envs[index], self.saves, key, path)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         """Reset every environment, the i-th with ``seed + i``; return the stacked observations."""
@@ -86,10 +107,20 @@ def _worker(make_env, shm_name: str, index: int, shape, conn) -> None:
     shm = shared_memory.SharedMemory(name=shm_name)
     slots = np.ndarray((2, *shape), np.uint8, buffer=shm.buf, offset=index * 2 * int(np.prod(shape)))
     env = make_env()
+    saves = {}  # this worker's save states by key: each worker keeps its own
     try:
         while True:
             command, value = conn.recv()
-            if command == "reset":
+            if command == "save":
+                saves[value] = env.snapshot()
+                conn.send(None)
+            elif command == "forget":
+                saves.pop(value, None)
+                conn.send(None)
+            elif command == "restore":
+                slots[1], info = _restore(env, saves, *value)
+                conn.send(info)
+            elif command == "reset":
                 slots[1] = env.reset(seed=value)[0]
                 conn.send(None)
             elif command == "replay":
@@ -142,6 +173,16 @@ class ProcessActors:
     def replay(self, index: int, seed: int | None, actions) -> np.ndarray:
         self._ask({index: ("replay", (_seed(seed, index), [int(a) for a in actions]))})
         return self.slots[index, 1].copy()
+
+    def save(self, index: int, key) -> None:
+        self._ask({index: ("save", key)})
+
+    def forget(self, index: int, key) -> None:
+        self._ask({index: ("forget", key)})
+
+    def restore(self, index: int, key, path):
+        (info,) = self._ask({index: ("restore", (key, [int(a) for a in path]))})
+        return self.slots[index, 1].copy(), info
 
     def step(self, actions):
         replies = self._ask({i: ("step", int(a)) for i, a in enumerate(actions)})

@@ -146,6 +146,66 @@ def _train_flags(parser) -> None:
     parser.add_argument("--rounds", type=int, default=2, help="alternating rounds (default 2)")
 
 
+def _learn_flags(parser) -> None:
+    from jax_mario.presets import preset_names
+
+    parser.add_argument("--preset", metavar="NAME", help=f"train with a named preset ({', '.join(preset_names())}) "
+                        "instead of the benchmark's own settings (LEARN_SETTINGS)")
+    parser.add_argument("--seeds", metavar="K,K,...", help="seeds to train, comma-separated (default: --seed)")
+    parser.add_argument("--run-root", metavar="DIR", default="runs/bench-learn",
+                        help="seed K's run goes to DIR/<preset or 'learn'>-seed<K> (default runs/bench-learn)")
+    parser.add_argument("--eval-episodes", type=int, default=20,
+                        help="episodes of the trained policy, and of the random one (default 20)")
+    parser.add_argument("--eval-epsilon", type=float, default=0.02,
+                        help="exploration of the trained policy (default 0.02, the paper's)")
+    parser.add_argument("--record", metavar="FILE", help="record the first seed's greedy episode (.gif/.mp4)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--no-progress", action="store_true", help="no training progress bar")
+    add_config_flags(parser)
+
+
+def _learn(args: dict, parser, log, as_json: bool) -> int:
+    """bench.py learn: check the flags, train or continue every seed, print the report."""
+    from pathlib import Path
+
+    from jax_mario import bench_learning as learning
+    from jax_mario.bench_runs import LearnError, parse_seeds
+
+    total = args.pop("total_steps", 100_000)
+    preset, seeds, run_root = args.pop("preset"), args.pop("seeds"), args.pop("run_root")
+    episodes, epsilon, record = args.pop("eval_episodes"), args.pop("eval_epsilon"), args.pop("record")
+    progress_bar = not args.pop("no_progress")
+    if "run_dir" in args:
+        parser.error("bench learn puts each seed's run in --run-root DIR/<preset or 'learn'>-seed<K>: "
+                     "pass --run-root, not --run-dir")
+    if seeds is not None and "seed" in args:
+        parser.error("give --seeds or --seed, not both")
+    if episodes < 1 or not 0 <= epsilon <= 1:
+        parser.error("--eval-episodes must be >= 1 and --eval-epsilon in [0, 1]")
+    if record and Path(record).suffix.lower() not in (".gif", ".mp4"):
+        parser.error(f"cannot record to {record}: valid formats are .gif, .mp4")
+    try:
+        seed_list = parse_seeds(seeds) if seeds is not None else [args.pop("seed", 0)]
+        command, runs = learning.plan_seeds(preset, total, args, seed_list, Path(run_root))
+    except ValueError as e:
+        parser.error(str(e))
+    except LearnError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    try:
+        res = learning.bench_learn(command, runs, preset, episodes, epsilon, record, log, progress_bar)
+    except LearnError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    if res is None:  # a signal stopped training, with a checkpoint: the same command continues
+        return 0
+    if as_json:
+        print(json.dumps(res))
+    else:
+        learning.print_learn(res)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="bench.py", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="which", required=True, metavar="{env,actors,learner,train,all,learn}")
@@ -168,13 +228,9 @@ def main(argv: list[str] | None = None) -> int:
     p_train.add_argument("--json", action="store_true", help="print one JSON object")
     p_all = sub.add_parser("all", help="env, actors, learner and train, with their default settings")
     p_all.add_argument("--json", action="store_true", help="print one JSON object")
-    p_learn = sub.add_parser("learn", help="train on 1-1, then the trained policy against random")
-    p_learn.add_argument("--eval-episodes", type=int, default=10, help="episodes for each policy (default 10)")
-    p_learn.add_argument("--eval-epsilon", type=float, default=0.02,
-                         help="exploration of the trained policy (default 0.02, the paper's)")
-    p_learn.add_argument("--record", metavar="FILE", help="record the trained policy's episodes (.gif/.mp4)")
-    p_learn.add_argument("--json", action="store_true", help="print one JSON object")
-    add_config_flags(p_learn)
+    p_learn = sub.add_parser("learn", help="train on 1-1 for one or more seeds, then each trained policy "
+                             "against random; run again, it continues or skips the training done")
+    _learn_flags(p_learn)
     args = vars(parser.parse_args(argv))
     which, as_json = args.pop("which"), args.pop("json")
     log = (lambda msg: print(msg, file=sys.stderr)) if as_json else print
@@ -192,6 +248,8 @@ def main(argv: list[str] | None = None) -> int:
         if as_json:
             print(json.dumps(results))
         return 0
+    if which == "learn":
+        return _learn(args, parser, log, as_json)
     if which == "env":
         if args["steps"] < 1 or args["rounds"] < 1:
             parser.error("--steps and --rounds must be >= 1")
@@ -204,26 +262,13 @@ def main(argv: list[str] | None = None) -> int:
         if args["num_envs"] < 2 or args["steps"] < 10:
             parser.error("--num-envs must be >= 2 and --steps >= 10")
         res = throughput.bench_actors(args["num_envs"], args["steps"], progress=log)
-    elif which == "train":
+    else:
         if args["num_envs"] < 1 or args["train_every"] < 1 or args["steps"] < 20 or args["rounds"] < 1:
             parser.error("--num-envs, --train-every and --rounds must be >= 1, --steps >= 20")
         res = throughput.bench_train(args["num_envs"], args["actors"], args["train_every"], args["steps"],
                                      args["rounds"], progress=log)
-    else:
-        total = args.pop("total_steps", 100_000)
-        episodes, epsilon, record = args.pop("eval_episodes"), args.pop("eval_epsilon"), args.pop("record")
-        try:
-            from jax_mario.bench_learning import bench_learn
-
-            res = bench_learn(args, total, episodes, epsilon, record, progress=log)
-        except ValueError as e:
-            parser.error(str(e))
     if as_json:
         print(json.dumps(res))
     else:
-        if which == "learn":
-            from jax_mario.bench_learning import print_learn as show
-        else:
-            show = SHOW[which]
-        show(res)
+        SHOW[which](res)
     return 0

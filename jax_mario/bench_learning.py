@@ -1,13 +1,26 @@
-"""The learning benchmark: train on 1-1, then the trained policy against random, in one run.
+"""The learning benchmark: train on 1-1 for one or more seeds, then each trained policy against random.
 
-``python bin/bench.py learn`` (see jax_mario.bench for the CLI). The settings it changes
-from the paper's are listed in :data:`LEARN_SETTINGS`; each is a train.py flag.
+``python bin/bench.py learn`` (see jax_mario.bench for the CLI). Without ``--preset`` the
+settings it changes from the paper's are :data:`LEARN_SETTINGS` (each a train.py flag);
+with one, the preset's (jax_mario.presets). Every seed's run has its own directory and
+is continued or skipped when the command is run again (jax_mario.bench_runs).
+
+Honest bookkeeping: the first flag and the win rates count only episodes that began at
+the level start; evaluation always plays from the level start (``evaluate`` resets).
 """
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
+
+import numpy as np
+
+from jax_mario import episode_stats, rundir
+from jax_mario.bench_runs import (LearnError, SeedRun, config_differences, plan_run, seed_run_dir,
+                                  trained_so_far)
+from jax_mario.config import Config
+from jax_mario.presets import apply_preset
 
 # What bench.py learn changes from the paper's defaults to learn 1-1 within a CPU budget; every
 # one is a train.py flag, recorded in the run's config.json, and may be overridden on the command line.
@@ -21,57 +34,168 @@ LEARN_SETTINGS = {
     "stall_steps": 100,            # end episodes stuck in front of a pipe after 100 steps
     "loop": "sequential",          # the order runs A and B in the README were measured with
 }
+EPISODES = 10**9  # the budget is agent steps, not episodes
+GREEDY_EPSILON = 0.0
 
 
-def bench_learn(overrides: dict, total_steps: int, eval_episodes: int, eval_epsilon: float,
-                record: str | None = None, progress=print) -> dict:
-    """Train on 1-1 for ``total_steps`` agent steps, then evaluate the trained params and the
-    random policy over the same number of episodes, in one process."""
-    from jax_mario.checkpoint import load_params
-    from jax_mario.config import Config
+def learn_settings(preset: str | None, total_steps: int, overrides: dict) -> tuple[dict, tuple[str, ...]]:
+    """The Config values of every seed's run (but seed and run_dir), and the keys derived from the budget.
+
+    Without a preset: LEARN_SETTINGS and epsilon_steps = 40 % of ``total_steps``, as the
+    README's runs A, B and C; with one, its values. Flags in ``overrides`` win either way.
+    """
+    if preset is None:
+        base = {**LEARN_SETTINGS, "epsilon_steps": max(1, int(0.4 * total_steps))}
+        derived = () if "epsilon_steps" in overrides else ("epsilon_steps",)
+        settings = {**base, **overrides}
+    else:
+        settings, derived = apply_preset(preset, overrides), ()
+    return {**settings, "total_steps": total_steps, "episodes": EPISODES}, derived
+
+
+def plan_seeds(preset: str | None, total_steps: int, overrides: dict, seeds: list[int],
+               run_root: Path) -> tuple[Config, list[SeedRun]]:
+    """The command's config (seed 0's, no run_dir) and each seed's run, all checked before any training
+    starts. Raises ValueError for bad settings, LearnError for a run directory that does not fit."""
+    settings, derived = learn_settings(preset, total_steps, overrides)
+    runs = [plan_run(k, seed_run_dir(run_root, preset, k), Config(**{**settings, "seed": k}), derived)
+            for k in seeds]
+    return Config(**settings), runs
+
+
+def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: bool = True) -> bool:
+    """Train (or continue) one seed's run to its budget; False when a signal stopped it first."""
+    from jax_mario.actors import ActorError
+    from jax_mario.checkpoint import CheckpointError
+    from jax_mario.train import Trainer
+
+    total = run.config.total_steps
+    if run.status == "done":
+        progress(f"seed {run.seed}: {run.run_dir} is trained ({run.steps} agent steps): training skipped")
+        return True
+    verb = "continuing" if run.status == "continue" else "training"
+    progress(f"seed {run.seed}: {verb} {run.config.variant} from {run.steps} to {total} agent steps in {run.run_dir}")
+    try:
+        trainer = Trainer(run.config, run.run_dir, resume=run.status == "continue", progress_bar=progress_bar)
+    except (CheckpointError, MemoryError, ActorError) as e:
+        raise LearnError(str(e)) from None
+    if run.status == "new":  # the Trainer wrote config.json without the preset's name
+        rundir.write_config(run.run_dir, run.config, preset=preset)
+    if trainer.run() != 0:
+        raise LearnError(f"training seed {run.seed} failed (see above): {run.run_dir}")
+    return trained_so_far(run.run_dir)[0] >= total  # short of it: a signal stopped the run, with a checkpoint
+
+
+def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | None = None,
+                  progress=print) -> dict:
+    """One seed's figures: the first from-start flag and flag counts of training, then from the level
+    start ``episodes`` episodes at ``epsilon``, one greedy episode and as many random ones."""
+    from jax_mario.checkpoint import CheckpointError, load_params
     from jax_mario.evaluate import Recorder, evaluate
-    from jax_mario.rundir import default_run_dir
-    from jax_mario.train import Trainer, make_environment
+    from jax_mario.train import make_environment
 
-    settings = {**LEARN_SETTINGS, "epsilon_steps": int(0.4 * total_steps), **overrides,
-                "total_steps": total_steps, "episodes": 10**9}
-    config = Config(**settings)
-    run_dir = Path(config.run_dir) if config.run_dir else default_run_dir(config, root="runs/bench-learn")
-    config = config.replace(run_dir=str(run_dir))
-    progress(f"training {config.variant} for {total_steps} agent steps into {run_dir}")
-    start = time.perf_counter()
-    if Trainer(config, run_dir).run() != 0:
-        raise RuntimeError(f"training stopped early: see {run_dir}")
-    train_seconds = time.perf_counter() - start
-    env = make_environment(config,
-                           render_mode="rgb_array" if record else None)
+    config, env = run.config, make_environment(run.config)
+    try:
+        log = rundir.read_episodes(run.run_dir)
+        # The config's head: dueling params evaluate with the dueling network, and a mismatch is an error.
+        params = load_params(run.run_dir / "params.msgpack", int(env.action_space.n), dueling=config.dueling)
+    except CheckpointError as e:
+        raise LearnError(str(e)) from None
+    from_start, restarted = episode_stats.flag_counts(log)
+    progress(f"seed {run.seed}: {episodes} episodes at epsilon {epsilon}")
+    trained = evaluate(env, params, episodes, epsilon, config.seed, progress=progress)
     recorder = Recorder(record) if record else None
-    params = load_params(run_dir / "params.msgpack", int(env.action_space.n))
-    trained = evaluate(env, params, eval_episodes, eval_epsilon, config.seed, recorder, progress=progress)
-    if recorder is not None:
-        recorder.close()
-    random = evaluate(make_environment(config), None, eval_episodes, seed=config.seed, progress=progress)
+    try:
+        greedy_env = make_environment(config, render_mode="rgb_array") if record else env
+        greedy = evaluate(greedy_env, params, 1, GREEDY_EPSILON, config.seed, recorder, progress=progress)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    progress(f"seed {run.seed}: the random policy, {episodes} episodes")
+    random = evaluate(env, None, episodes, seed=config.seed, progress=progress)
+    steps, seconds = trained_so_far(run.run_dir)
     return {
-        "benchmark": "learn", "variant": config.variant, "total_steps": total_steps, "run_dir": str(run_dir),
-        "train_seconds": train_seconds, "agent_steps_per_s": total_steps / train_seconds,
-        "eval_episodes": eval_episodes, "eval_epsilon": eval_epsilon,
-        "trained": {k: trained[k] for k in ("mean_max_x_pos", "max_max_x_pos", "win_rate", "mean_reward")},
-        "random": {k: random[k] for k in ("mean_max_x_pos", "max_max_x_pos", "win_rate", "mean_reward")},
-        "trained_max_x": [r["max_x_pos"] for r in trained["per_episode"]],
-        "random_max_x": [r["max_x_pos"] for r in random["per_episode"]],
-        "ratio": trained["mean_max_x_pos"] / random["mean_max_x_pos"],
-        "settings": config.to_dict(),
+        "seed": run.seed, "run_dir": str(run.run_dir), "status": run.status,
+        "agent_steps": steps, "train_episodes": len(log["episode"]), "train_seconds": seconds,
+        "first_flag": episode_stats.first_flag(log),
+        "train_flags_from_start": from_start, "train_flags_restarted": restarted,
+        "eval": {"epsilon": epsilon, "episodes": episodes, **_summary(trained)},
+        "greedy": {"flag": bool(greedy["per_episode"][0]["flag_get"]), "max_x_pos": greedy["max_max_x_pos"]},
+        "random": {"episodes": episodes, **_summary(random)},
+        "ratio": _ratio(trained["mean_max_x_pos"], random["mean_max_x_pos"]),
     }
 
 
+def _summary(result: dict) -> dict:
+    return {k: result[k] for k in ("win_rate", "mean_max_x_pos", "max_max_x_pos", "mean_reward")}
+
+
+def _ratio(a: float, b: float) -> float | None:
+    return a / b if b else None
+
+
+def bench_learn(command: Config, runs: list[SeedRun], preset: str | None = None, eval_episodes: int = 20,
+                eval_epsilon: float = 0.02, record: str | None = None, progress=print,
+                progress_bar: bool = True) -> dict | None:
+    """Train every seed of :func:`plan_seeds` to the budget (or continue, or skip), then evaluate each;
+    the report, or None when a signal stopped training (the same command continues it)."""
+    total_steps = command.total_steps
+    start = time.perf_counter()
+    for run in runs:
+        if not train_seed(run, preset, progress, progress_bar):
+            progress(f"stopped before seed {run.seed} reached {total_steps} agent steps: run the same "
+                     "command again to continue")
+            return None
+    session = time.perf_counter() - start
+    per_seed = []
+    for i, run in enumerate(runs):
+        res = evaluate_seed(run, eval_episodes, eval_epsilon, record if i == 0 else None, progress)
+        # Only keys derived from the budget can differ: a run continued past its first budget keeps them.
+        res["config_changes"] = {k: getattr(run.config, k)
+                                 for k in config_differences(run.config, command, ("run_dir", "seed"))}
+        per_seed.append(res)
+    ratios = [r["ratio"] for r in per_seed if r["ratio"] is not None]
+    settings = {k: v for k, v in command.to_dict().items() if k not in ("seed", "run_dir")}
+    return {
+        "benchmark": "learn", "preset": preset, "settings": settings, "total_steps": total_steps,
+        "eval_episodes": eval_episodes, "eval_epsilon": eval_epsilon, "session_train_seconds": session,
+        "seeds": per_seed,
+        "greedy_flags": sum(r["greedy"]["flag"] for r in per_seed),
+        "mean_win_rate": float(np.mean([r["eval"]["win_rate"] for r in per_seed])),
+        "ratio": float(np.mean(ratios)) if ratios else None,
+    }
+
+
+def _first_flag_text(first: dict | None) -> str:
+    if first is None:
+        return "none"
+    return f"{first['agent_steps']:,} / {first['episode']} / {first['wall_seconds'] / 60:.1f}"
+
+
 def print_learn(res: dict) -> None:
-    t, r = res["trained"], res["random"]
-    print(f"learn benchmark: {res['variant']} on 1-1, {res['total_steps']} agent steps in "
-          f"{res['train_seconds'] / 60:.1f} min ({res['agent_steps_per_s']:.0f} agent steps/s), "
-          f"{res['eval_episodes']} evaluation episodes each")
-    print(f"  {'policy':<28} {'mean max x_pos':>15} {'best':>6} {'flag rate':>10} {'mean reward':>12}")
-    print(f"  {'trained, epsilon ' + str(res['eval_epsilon']):<28} {t['mean_max_x_pos']:>15.0f} "
-          f"{t['max_max_x_pos']:>6} {100 * t['win_rate']:>9.0f}% {t['mean_reward']:>12.1f}")
-    print(f"  {'random (reference)':<28} {r['mean_max_x_pos']:>15.0f} {r['max_max_x_pos']:>6} "
-          f"{100 * r['win_rate']:>9.0f}% {r['mean_reward']:>12.1f}")
-    print(f"  ratio trained / random, mean max x_pos: {res['ratio']:.2f}   (run: {res['run_dir']})")
+    """The report as a table: a row per seed, then the summary line."""
+    s = res["settings"]
+    seeds = res["seeds"]
+    where = "the corridor" if s["env"] == "corridor" else f"{s['world']}-{s['stage']}"
+    print(f"learn benchmark: {res['preset'] or 'LEARN_SETTINGS'}, {s['variant']} on {where}, "
+          f"{res['total_steps']:,} agent steps a seed, {len(seeds)} seed(s); from the level start: "
+          f"{res['eval_episodes']} episodes at epsilon {res['eval_epsilon']}, 1 greedy, "
+          f"{res['eval_episodes']} random")
+    print(f"  {'seed':>4} {'steps':>9} {'train min':>9}  {'first flag: steps / ep / min':<29} "
+          f"{'flags start/rest.':>17} {'win %':>6} {'mean x':>7} {'best x':>7} {'greedy x':>11} "
+          f"{'random x':>9} {'ratio':>6}")
+    for r in seeds:
+        e, g = r["eval"], r["greedy"]
+        greedy = f"{g['max_x_pos']}{' flag' if g['flag'] else ''}"
+        ratio = f"{r['ratio']:.2f}" if r["ratio"] is not None else "-"
+        print(f"  {r['seed']:>4} {r['agent_steps']:>9,} {r['train_seconds'] / 60:>9.1f}  "
+              f"{_first_flag_text(r['first_flag']):<29} "
+              f"{r['train_flags_from_start']:>8} / {r['train_flags_restarted']:<6} {100 * e['win_rate']:>6.0f} "
+              f"{e['mean_max_x_pos']:>7.0f} {e['max_max_x_pos']:>7} {greedy:>11} "
+              f"{r['random']['mean_max_x_pos']:>9.0f} {ratio:>6}")
+        if r["config_changes"]:
+            print(f"       note: seed {r['seed']}'s run keeps its own {r['config_changes']} from its first budget")
+    ratio = f"{res['ratio']:.2f}" if res["ratio"] is not None else "-"
+    print(f"  greedy episode reached the flag in {res['greedy_flags']} of {len(seeds)} seed(s); mean win rate "
+          f"{100 * res['mean_win_rate']:.1f} % (epsilon {res['eval_epsilon']}); mean ratio trained / random "
+          f"mean max x_pos {ratio}   (runs: {', '.join(r['run_dir'] for r in seeds)})")

@@ -22,13 +22,52 @@ def _time_per_call(fn, calls: int) -> float:
     return best
 
 
-def bench_learner(calls: int = 20, k: int = 8, progress=print) -> dict:
-    """Updates/s at batch 32 and 256, replay sampling as a share of an update, and K updates
-    per jitted call against K separate calls; each figure next to its reference."""
+def _filled_frames(capacity: int, pool: np.ndarray, length: int = 200):
+    """A full FrameReplayBuffer of ``capacity`` transitions in episodes of ``length`` steps, its arrays
+    written as ``record`` would write them but vectorised (a million records take a minute)."""
+    from jax_mario.frame_replay import FrameReplayBuffer
+
+    buf = FrameReplayBuffer(capacity, pool.shape[1:], 0)
+    t = np.arange(capacity)
+    episode, step = t // length, t % length
+    buf.obs_frame[:] = episode * (length + 1) + step  # an episode of T steps has T + 1 frames
+    buf.next_frame[:] = buf.obs_frame + 1
+    buf.written = int(buf.next_frame[-1]) + 1
+    if buf.written > buf.frames_capacity:
+        raise ValueError(f"episodes of {length} steps need more frames than the buffer keeps")
+    k = np.arange(buf.written)
+    buf.prev[:buf.written] = np.where(k % (length + 1) == 0, k, k - 1)
+    frames, whole = pool[:, -1], buf.written // len(pool) * len(pool)
+    buf.frames[:whole].reshape(-1, *frames.shape)[:] = frames  # in place: no 7.5 GB temporary
+    buf.frames[whole:buf.written] = frames[:buf.written - whole]
+    buf.action[:] = np.random.default_rng(0).integers(5, size=capacity)
+    buf.reward[:], buf.done[:], buf.horizon[:] = 1.0, step == length - 1, 1
+    buf.size, buf.index = capacity, 0
+    return buf
+
+
+def _prioritized_seconds(buf, td, size: int = 32, calls: int = 200) -> float:
+    """Seconds per prioritized batch: writing the last call's ``size`` priorities, then the
+    stratified draw, the weights and the gather, with priorities spread over a range of 1,000."""
+    buf.tree.load(np.random.default_rng(1).random(buf.capacity) + 1e-3)  # a full buffer
+    buf.sample(size)
+
+    def one():
+        buf.update_priorities(td)
+        buf.sample(size)
+
+    return _time_per_call(one, calls)
+
+
+def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_000) -> dict:
+    """Updates/s at batch 32 and 256, replay sampling (uniform and prioritized, also from a frame
+    buffer of ``big`` transitions) as a share of an update, and K updates per jitted call against
+    K separate calls; each figure next to its reference."""
     import jax
 
     from jax_mario.frame_replay import FrameReplayBuffer
     from jax_mario.learner import Batch, create_state, update, update_many
+    from jax_mario.priority import PrioritizedReplay
     from jax_mario.replay import ReplayBuffer
 
     rng = np.random.default_rng(0)
@@ -58,7 +97,29 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print) -> dict:
         sample_s = _time_per_call(lambda: buf.sample(32), 200)
         result[f"sample_ms_{name}"] = 1e3 * sample_s
         result[f"sample_share_{name}"] = sample_s / update_s
-    stacked = Batch(*(np.stack(x) for x in zip(*[buffers["stacks"].sample(32) for _ in range(k)])))
+    td = jax.numpy.asarray(rng.random(32, np.float32))  # |TD errors| as update() hands them: on the device
+    for name, buf in buffers.items():
+        sample_s = _prioritized_seconds(PrioritizedReplay(buf), td)
+        result[f"prioritized_sample_ms_{name}"] = 1e3 * sample_s
+        result[f"prioritized_share_{name}"] = sample_s / update_s
+    # The same from a frame buffer of `big` transitions: the tree is log2(big) levels deep and the
+    # gathered frames are spread over gigabytes, not a cache's worth.
+    result["big"] = big
+    figures = ("sample_ms", "sample_share", "prioritized_sample_ms", "prioritized_share")
+    result.update({f"{key}_frames_big": None for key in figures})
+    try:
+        big_buf = _filled_frames(big, pool) if big else None
+    except MemoryError as e:
+        progress(f"  no sampling figures from {big:,} transitions: {e}")
+        big_buf = None
+    if big_buf is not None:
+        uniform_s = _time_per_call(lambda: big_buf.sample(32), 200)
+        prioritized_s = _prioritized_seconds(PrioritizedReplay(big_buf), td)
+        values = (1e3 * uniform_s, uniform_s / update_s, 1e3 * prioritized_s, prioritized_s / update_s)
+        result.update({f"{key}_frames_big": value for key, value in zip(figures, values)})
+        del big_buf  # 7.5 GB for a million
+    stacked = Batch(*(None if x[0] is None else np.stack(x)  # uniform: no importance weights
+                      for x in zip(*[buffers["stacks"].sample(32) for _ in range(k)])))
     singles = [buffers["stacks"].sample(32) for _ in range(k)]
 
     def many():
@@ -81,6 +142,15 @@ def print_learner(res: dict) -> None:
     for name in ("stacks", "frames"):
         print(f"  sampling a batch of 32 ({name} replay): {res[f'sample_ms_{name}']:.2f} ms = "
               f"{100 * res[f'sample_share_{name}']:.1f} % of an update")
+    for name in ("stacks", "frames"):
+        print(f"  prioritized, 32 priorities written + a batch of 32 ({name} replay): "
+              f"{res[f'prioritized_sample_ms_{name}']:.2f} ms = "
+              f"{100 * res[f'prioritized_share_{name}']:.1f} % of an update")
+    if res.get("sample_ms_frames_big") is not None:
+        print(f"  from {res['big']:,} transitions (frames replay): uniform {res['sample_ms_frames_big']:.2f} ms = "
+              f"{100 * res['sample_share_frames_big']:.1f} %, prioritized "
+              f"{res['prioritized_sample_ms_frames_big']:.2f} ms = "
+              f"{100 * res['prioritized_share_frames_big']:.1f} % of an update")
     print(f"  {res['k']} updates per jitted call (lax.scan): {res['k_scanned_s'] * 1e3:.0f} ms against "
           f"{res['k_separate_s'] * 1e3:.0f} ms for {res['k']} calls: gain {res['scan_gain']:.2f}x")
 

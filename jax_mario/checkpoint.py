@@ -22,7 +22,7 @@ import jax
 import numpy as np
 from flax import serialization, traverse_util
 
-from jax_mario.networks import init_params
+from jax_mario.networks import head_of, init_params
 
 FORMAT = 1
 
@@ -69,6 +69,27 @@ def _restore_msgpack(path: Path) -> dict:
         raise CheckpointError(f"{path}: not a msgpack file, or truncated") from None
 
 
+_OUTPUT_LAYERS = ("Dense_1/kernel", "Dense_1/bias", "advantage/kernel", "advantage/bias")
+
+
+def _head_in(flat_keys) -> bool | None:
+    """Whether flattened state-dict keys hold the dueling head (True), the plain one (False), or neither.
+
+    Learner states nest params under params/, target_params/ and Adam's moments: any
+    key path with an ``advantage`` layer (or a ``Dense_1``) tells.
+    """
+    layers = {part for key in flat_keys for part in key.split("/")}
+    return True if "advantage" in layers else False if "Dense_1" in layers else None
+
+
+def head_mismatch(found: bool | None, wanted: bool | None) -> str | None:
+    """The one-line reason params of one head cannot stand in for the other, or None if they can."""
+    if found is None or wanted is None or found == wanted:
+        return None
+    name = {True: "dueling", False: "plain"}
+    return f"params are for the {name[found]} head, but the config asks for the {name[wanted]} one"
+
+
 def check_like(path: Path, template, restored, what: str) -> None:
     """Raise CheckpointError unless ``restored`` has the keys and shapes of ``template``."""
     want = traverse_util.flatten_dict(serialization.to_state_dict(template), sep="/")
@@ -76,6 +97,10 @@ def check_like(path: Path, template, restored, what: str) -> None:
         raise CheckpointError(f"{path}: does not hold {what}")
     got = traverse_util.flatten_dict(restored, sep="/")
     missing, extra = sorted(set(want) - set(got)), sorted(set(got) - set(want))
+    # The other head shows as dozens of missing and unexpected keys: name the cause instead.
+    mismatch = head_mismatch(_head_in(got), _head_in(want))
+    if mismatch:
+        raise CheckpointError(f"{path}: {mismatch}")
     if missing or extra:
         raise CheckpointError(f"{path}: not {what} (missing {missing[:3]}, unexpected {extra[:3]})")
     for key, value in want.items():
@@ -83,7 +108,7 @@ def check_like(path: Path, template, restored, what: str) -> None:
         if np.shape(got[key]) != shape:
             raise CheckpointError(
                 f"{path}: {key} has shape {np.shape(got[key])}, but {what} needs {shape}"
-                + (" (another action count?)" if key.endswith("Dense_1/kernel") or key.endswith("Dense_1/bias") else "")
+                + (" (another action count?)" if key.endswith(_OUTPUT_LAYERS) else "")
             )
         if dtype is not None and np.asarray(got[key]).dtype != dtype:
             raise CheckpointError(f"{path}: {key} has dtype {np.asarray(got[key]).dtype}, expected {dtype}")
@@ -97,21 +122,28 @@ def save_params(path: Path, params) -> None:
     atomic_write(Path(path), serialization.to_bytes(params))
 
 
-def load_params(path: Path, num_actions: int | None = None):
-    """Params saved by :func:`save_params`, checked against the Q-network for ``num_actions``.
+def load_params(path: Path, num_actions: int | None = None, dueling: bool | None = None):
+    """Params saved by :func:`save_params`, checked against the Q-network they are for.
 
-    ``num_actions`` defaults to what the file holds. Use them with
-    ``jax_mario.networks.QNetwork(num_actions).apply(params, obs)``.
+    The head (plain, or dueling as Wang et al. 2016) and the action count are read from
+    the file; ``num_actions`` and ``dueling``, when given, must match them. Use the params
+    with ``jax_mario.networks.q_network(*jax_mario.networks.head_of(params)).apply(params, obs)``.
     """
     restored = _restore_msgpack(Path(path))
     try:
-        found = int(np.shape(restored["params"]["Dense_1"]["bias"])[0])
-    except (KeyError, TypeError, IndexError):
-        raise CheckpointError(f"{path}: does not hold Q-network params (no params/Dense_1)") from None
+        found, found_dueling = head_of(restored)
+    except ValueError:
+        raise CheckpointError(f"{path}: does not hold Q-network params "
+                              "(no params/Dense_1 or params/advantage)") from None
+    mismatch = head_mismatch(found_dueling, dueling)
+    if mismatch:
+        raise CheckpointError(f"{path}: {mismatch}")
     if num_actions is not None and found != num_actions:
         raise CheckpointError(f"{path}: params are for {found} actions, but the action set has {num_actions}")
-    template = jax.eval_shape(functools.partial(init_params, num_actions=found), jax.random.key(0))
-    check_like(Path(path), template, restored, f"Q-network params for {found} actions")
+    template = jax.eval_shape(functools.partial(init_params, num_actions=found, dueling=found_dueling),
+                              jax.random.key(0))
+    head = "dueling " if found_dueling else ""
+    check_like(Path(path), template, restored, f"{head}Q-network params for {found} actions")
     return jax.tree.map(jax.numpy.asarray, restored)
 
 

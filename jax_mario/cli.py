@@ -14,6 +14,7 @@ from jax_mario import rundir
 from jax_mario.actors import ActorError
 from jax_mario.checkpoint import CheckpointError
 from jax_mario.config import Config, add_config_flags
+from jax_mario.presets import apply_preset, describe, preset_names
 
 RESUMABLE = {"total_steps", "episodes"}
 
@@ -39,12 +40,17 @@ def train_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its checkpoint, with its "
                         "own config; only --total-steps and --episodes may be given again")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--preset", metavar="NAME", help=f"start from a named set of settings "
+                        f"({', '.join(preset_names())}, see jax_mario/presets.py); flags given explicitly win")
     add_config_flags(parser)
     args = vars(parser.parse_args(argv))
     resume, progress_bar = args.pop("resume"), not args.pop("no_progress")
+    preset = args.pop("preset")
 
     try:
         if resume is not None:
+            if preset is not None:
+                parser.error("--preset cannot be given with --resume: the run keeps the config it began with")
             extra = sorted(set(args) - RESUMABLE)
             if extra:
                 flags = ", ".join("--" + e.replace("_", "-") for e in extra)
@@ -52,7 +58,7 @@ def train_main(argv: list[str] | None = None) -> int:
             run_dir = Path(resume)
             config = rundir.read_config(run_dir).replace(run_dir=str(run_dir), **args)
         else:
-            config = Config(**args)
+            config = Config(**apply_preset(preset, args))
             run_dir = Path(config.run_dir) if config.run_dir else rundir.default_run_dir(config)
             if (run_dir / "config.json").exists():
                 parser.error(f"{run_dir} already holds a run: pass --resume {run_dir}, or another --run-dir")
@@ -65,11 +71,15 @@ def train_main(argv: list[str] | None = None) -> int:
     from jax_mario.train import Trainer, reserve_acting_device
 
     reserve_acting_device()
+    if preset is not None:
+        print(describe(preset, args), file=sys.stderr)
     print(f"config: {config}\ndevice: {rundir.device_description()}\nrun directory: {run_dir}", file=sys.stderr)
     try:
         trainer = Trainer(config, run_dir, resume=resume is not None, progress_bar=progress_bar)
     except (CheckpointError, MemoryError, ActorError) as e:
         return _fail(str(e))
+    if preset is not None:  # the Trainer wrote config.json without it
+        rundir.write_config(run_dir, config, preset=preset)
     replay = trainer.replay
     print(f"replay buffer: {replay.capacity:,} transitions, {replay.nbytes / 1e9:.2f} GB of preallocated arrays",
           file=sys.stderr)
@@ -110,18 +120,20 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     from jax_mario.train import make_environment
 
     try:
-        config, params_path = Config(), None
+        # A run's params must be of its config's head; a bare params file says which head it is.
+        config, params_path, dueling = Config(), None, None
         if args.source is not None:
             source = Path(args.source)
             if source.is_dir():
                 config, params_path = rundir.read_config(source), source / "params.msgpack"
+                dueling = config.dueling
             else:
                 params_path = source
         changes = {k: getattr(args, k) for k in ("world", "stage", "actions", "stall_steps")
                    if getattr(args, k) is not None}
         config = config.replace(**changes)
         env = make_environment(config, render_mode="rgb_array" if args.record else None)
-        params = None if args.random else load_params(params_path, int(env.action_space.n))
+        params = None if args.random else load_params(params_path, int(env.action_space.n), dueling)
     except ValueError as e:
         parser.error(str(e))
     except CheckpointError as e:

@@ -72,6 +72,18 @@ class Corridor(gym.Env):
         truncated = not terminated and self.t >= self.max_steps
         return self._observe(reset=False), reward, terminated, truncated, self._info(reward)
 
+    def snapshot(self) -> tuple:
+        """The state between steps (position, step count, frame stack), for frontier restarts."""
+        return self.pos, self.t, self._stack.copy()
+
+    def restore(self, snapshot: tuple):
+        """Continue from a :meth:`snapshot`; returns ``(obs, info)`` as :meth:`reset`."""
+        self.pos, self.t, stack = snapshot
+        self._stack[:] = stack
+        if self.render_mode == "rgb_array":
+            self.frames = [np.repeat(self._frame()[..., None], 3, axis=-1)]
+        return self._stack.copy(), self._info(0.0)
+
     def render(self):
         return self.frames[-1] if self.render_mode == "rgb_array" else None
 

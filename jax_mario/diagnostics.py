@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jax_mario.episode_stats import restarted_mask
 from jax_mario.plot import trailing_mean
 from jax_mario.rundir import read_config, read_episodes
 
@@ -30,11 +31,19 @@ def _pyplot():
 
 
 def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: int = 20) -> dict:
-    """Where episodes end (end_x_pos), in ``bins`` groups of episodes over training, under the level."""
+    """Where episodes end (end_x_pos), in ``bins`` groups of episodes over training, under the level.
+
+    The heat map, the red and green bars and the summary's ``episodes``, ``flags`` and
+    ``most_common_end_x`` are of the episodes from the level start; restarted episodes
+    (frontier restarts) are drawn apart in light grey and counted in ``restarted_episodes``
+    and ``restarted_flags``, since where they end says little about playing from the start.
+    """
     plt = _pyplot()
     ep = read_episodes(run_dir)
-    end_x, flag = np.asarray(ep["end_x_pos"]), np.asarray(ep["flag_get"], bool)
-    width = max(int(end_x.max(initial=0)) + 64, strip.shape[1] if strip is not None else 0)
+    all_end_x, restarted = np.asarray(ep["end_x_pos"]), restarted_mask(ep)
+    all_flag = np.asarray(ep["flag_get"], bool)
+    end_x, flag = all_end_x[~restarted], all_flag[~restarted]
+    width = max(int(all_end_x.max(initial=0)) + 64, strip.shape[1] if strip is not None else 0)
     x_edges = np.arange(0, width + 32, 32)
     groups = np.array_split(np.arange(len(end_x)), min(bins, max(1, len(end_x))))
     heat = np.stack([np.histogram(end_x[g], x_edges)[0] / max(1, len(g)) for g in groups])
@@ -51,10 +60,14 @@ def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: i
     last = groups[-1][-1] + 1 if len(groups[-1]) else 0
     axes[0].imshow(heat, aspect="auto", origin="lower", cmap="magma",
                    extent=(0, x_edges[-1], 0, last))
-    axes[0].set(ylabel="episode", title=None if strip is not None else "where episodes end")
-    axes[1].hist(end_x[~flag], x_edges, color="tab:red", label="died or stalled")
+    axes[0].set(ylabel="episode from the level start",
+                title=None if strip is not None else "where episodes end")
+    axes[1].hist(end_x[~flag], x_edges, color="tab:red", label="from the start: died or stalled")
     if flag.any():
-        axes[1].hist(end_x[flag], x_edges, color="tab:green", label="flag")
+        axes[1].hist(end_x[flag], x_edges, color="tab:green", label="from the start: flag")
+    if restarted.any():  # an outline over the bars: both stay readable where they overlap
+        axes[1].hist(all_end_x[restarted], x_edges, histtype="step", color="darkgray", linewidth=1.5,
+                     label=f"restarted from the archive ({int(restarted.sum())})")
     axes[1].set(xlabel="x_pos where the episode ended", ylabel="episodes", xlim=(0, x_edges[-1]))
     axes[1].legend()
     fig.savefig(out, dpi=100)
@@ -62,6 +75,7 @@ def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: i
     counts = np.histogram(end_x[~flag], x_edges)[0]
     top = np.argsort(counts)[::-1][:5]
     return {"episodes": len(end_x), "flags": int(flag.sum()),
+            "restarted_episodes": int(restarted.sum()), "restarted_flags": int((all_flag & restarted).sum()),
             "most_common_end_x": [(int(x_edges[i]), int(counts[i])) for i in top if counts[i]]}
 
 

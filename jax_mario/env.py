@@ -20,6 +20,7 @@ nes-py's native grayscale copy and let cv2 resize.
 from __future__ import annotations
 
 import operator
+from dataclasses import dataclass
 
 import cv2
 import gymnasium as gym
@@ -47,6 +48,26 @@ DEATH_PENALTY = -25
 REWARD_CLIP = 15
 # A jump of x_pos by more than this in one frame is a reset or warp, not progress.
 MAX_FRAME_DX = 5
+
+
+# gym-super-mario-bros' Python-side reward trackers, which the emulator's save states do not hold.
+PACKAGE_TRACKERS = ("_time_last", "_x_position_max", "_score_last", "_coins_last", "_status_last",
+                    "_completion_rewarded")
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A save state of the whole pipeline between two agent steps: the emulator's native state
+    (opaque, valid in this process only), the frame stack, and the trackers the next rewards,
+    infos and stall truncation depend on. :meth:`MarioEnv.restore` continues from it exactly."""
+
+    native: object
+    stack: np.ndarray
+    x: int
+    time: int
+    x_max: int
+    stall: int
+    trackers: tuple
 
 
 def action_bytes(action_set: str) -> tuple[int, ...]:
@@ -203,6 +224,31 @@ class MarioEnv(gym.Env):
         self._x_max, self._stall = self._x, 0
         self.nes.observation("grayscale", output=self._gray[1])
         self._stack[:] = downsample(self._gray[1])
+        self._done = False
+        if self.render_mode == "rgb_array":
+            self.frames = [self.nes.observation("rgb_array_contiguous")]
+        return self._stack.copy(), self._info(0.0, 0.0, 0)
+
+    def snapshot(self) -> Snapshot:
+        """Save the state between agent steps (nes-py's ``dump_state``, about 30 us, plus the stack)."""
+        if self._done:
+            raise RuntimeError("snapshot() of a finished episode: there is no state to continue from")
+        trackers = tuple(getattr(self.nes, name) for name in PACKAGE_TRACKERS)
+        return Snapshot(self.nes.dump_state(), self._stack.copy(), self._x, self._time, self._x_max, self._stall,
+                        trackers)
+
+    def restore(self, snapshot: Snapshot):
+        """Continue from ``snapshot`` (of this or another MarioEnv of the same level in this process).
+
+        Returns ``(obs, info)`` as :meth:`reset` does. The steps that follow produce the
+        frames, rewards and infos the original episode produced from that state; the first
+        pays x progress from the snapshot's x_pos, not from the level start.
+        """
+        self.nes.load_state(snapshot.native)
+        for name, value in zip(PACKAGE_TRACKERS, snapshot.trackers):
+            setattr(self.nes, name, value)
+        self._stack[:] = snapshot.stack
+        self._x, self._time, self._x_max, self._stall = snapshot.x, snapshot.time, snapshot.x_max, snapshot.stall
         self._done = False
         if self.render_mode == "rgb_array":
             self.frames = [self.nes.observation("rgb_array_contiguous")]

@@ -18,7 +18,7 @@ import jax
 import numpy as np
 
 from jax_mario.exploration import make_policy
-from jax_mario.networks import q_network
+from jax_mario.networks import head_of, q_network
 
 RECORD_FORMATS = (".gif", ".mp4")
 NES_FPS = 60
@@ -66,11 +66,13 @@ def evaluate(env, params=None, episodes: int = 10, epsilon: float = 0.0, seed: i
 
     Returns the summary and, per episode, reward, max x_pos, flag and length. With a
     ``trace`` list (and params), every step appends its x_pos, action, Q-values and
-    whether the action was off the greedy one.
+    whether the action was off the greedy one. The network follows the params: the
+    paper's head or the dueling one (Wang et al. 2016), read from their layer names.
     """
     n = int(env.action_space.n)
-    act = make_policy(q_network(n).apply) if params is not None else None
-    q_values = jax.jit(q_network(n).apply) if trace is not None and params is not None else None
+    network = q_network(n, head_of(params).dueling) if params is not None else None
+    act = make_policy(network.apply) if params is not None else None
+    q_values = jax.jit(network.apply) if trace is not None and params is not None else None
     key, rng = jax.random.key(seed), np.random.default_rng(seed)
     rows = []
     t = 0

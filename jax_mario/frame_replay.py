@@ -71,11 +71,17 @@ class FrameReplayBuffer(Ring):
         return k
 
     def begin_episode(self, obs, stream: int = 0) -> None:
-        """The reset observation: a stack of copies of the episode's first frame."""
+        """An episode's first stack: after a reset, copies of one frame, stored once; after a
+        restart from a save state (frontier restarts), its frames stored as a chain of links, so
+        that following them back rebuilds this stack exactly."""
         obs = np.asarray(obs)
-        if not (obs == obs[-1]).all():
-            raise ValueError("FrameReplayBuffer.begin_episode needs a reset stack (copies of one frame)")
-        self.current[stream] = self._write(obs[-1], None)
+        if (obs == obs[-1]).all():
+            self.current[stream] = self._write(obs[-1], None)
+            return
+        k = self._write(obs[0], None)
+        for frame in obs[1:]:
+            k = self._write(frame, k)
+        self.current[stream] = k
 
     def record(self, action: int, reward: float, next_obs, terminated: bool, truncated: bool,
                stream: int = 0) -> None:
@@ -99,14 +105,14 @@ class FrameReplayBuffer(Ring):
             ks.append(k)
         return np.stack(ks[::-1], axis=1), alive
 
-    def sample(self, batch_size: int) -> Batch:
-        """A batch drawn as ReplayBuffer draws it; a transition whose frames are gone is drawn again."""
-        idx = self.sample_indices(batch_size)
-        obs_k, alive = self._chain(self.obs_frame[idx])
-        while not alive.all():
-            dead = ~alive
-            idx[dead] = self.rng.integers(0, self.size, size=int(dead.sum()))
-            obs_k, alive = self._chain(self.obs_frame[idx])
+    def kept(self, idx: np.ndarray) -> np.ndarray:
+        """Whether the frames of the states of transitions ``idx`` are all still in the frame ring;
+        :meth:`sample` draws a transition whose frames are gone again."""
+        return self._chain(self.obs_frame[idx])[1]
+
+    def gather(self, idx: np.ndarray) -> Batch:
+        """The transitions at ``idx`` (all :meth:`kept`) as a batch of rebuilt stacks."""
+        obs_k, _ = self._chain(self.obs_frame[idx])
         next_k, _ = self._chain(self.next_frame[idx])  # newer frames of the same episodes: kept too
         frames = lambda k: self.frames[k % self.frames_capacity]
         return Batch(frames(obs_k), self.action[idx], self.reward[idx], frames(next_k), self.done[idx],

@@ -92,13 +92,17 @@ def create_state(
     gamma: float = 0.9,
     target_every: int = 5000,
     huber_delta: float = 1.0,
+    dueling: bool = False,
 ) -> LearnerState:
-    """A fresh learner: He-initialised params from ``key``, target params equal to them, Adam."""
+    """A fresh learner: He-initialised params from ``key``, target params equal to them, Adam.
+
+    ``dueling`` picks the dueling head of Wang et al. (2016), equation (9), over the paper's.
+    """
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}: valid choices are {', '.join(map(repr, VARIANTS))}")
-    params = init_params(key, num_actions)
+    params = init_params(key, num_actions, dueling=dueling)
     return LearnerState.create(
-        apply_fn=q_network(num_actions).apply,
+        apply_fn=q_network(num_actions, dueling).apply,
         params=params,
         tx=adam(lr),
         target_params=params,

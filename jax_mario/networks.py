@@ -1,25 +1,47 @@
-"""The paper's Q-network (section 3.3): the Nature CNN of Mnih et al. (2015).
+"""The paper's Q-network (section 3.3): the Nature CNN of Mnih et al. (2015), and a dueling head.
 
 conv 32 8x8 /4 -> conv 64 4x4 /2 -> conv 64 3x3 /1 -> dense 512 -> dense n_actions,
 ReLU between, He (Kaiming) initialisation as the paper's Algorithm 1, line 1.
 ``QNetwork(n).apply(params, obs)`` is a pure function of a plain params pytree.
+
+Opt-in (``--dueling``): the dueling head of Wang et al. (2016), "Dueling Network
+Architectures for Deep Reinforcement Learning". After the same three convolutions, a
+value stream dense 512 -> dense 1 and an advantage stream dense 512 -> dense n, joined
+by their equation (9): Q(s, a) = V(s) + A(s, a) - mean_a' A(s, a').
 """
 
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
 OBS_SHAPE = (4, 84, 84)
+# The dueling layers have names of their own: a params pytree then says which head it is.
+DUELING_LAYERS = ("value_hidden", "value", "advantage_hidden", "advantage")
+
+
+def combine_streams(value: jax.Array, advantage: jax.Array) -> jax.Array:
+    """Wang et al. (2016), equation (9): Q = V + A - mean_a A, for V (N, 1) and A (N, n).
+
+    Subtracting the mean makes V and A identifiable (Q alone does not fix them); the mean
+    rather than the max of equation (8) is what Wang et al. trained with, for stability.
+    """
+    return value + advantage - advantage.mean(axis=-1, keepdims=True)
 
 
 class QNetwork(nn.Module):
-    """Q-values (N, num_actions) of uint8 frame stacks (N, 4, 84, 84), scaled to [0, 1] inside."""
+    """Q-values (N, num_actions) of uint8 frame stacks (N, 4, 84, 84), scaled to [0, 1] inside.
+
+    ``dueling=False`` is the paper's head (params Conv_0-2, Dense_0, Dense_1); ``dueling=True``
+    the head of Wang et al. (2016), equation (9) (Conv_0-2 and :data:`DUELING_LAYERS`).
+    """
 
     num_actions: int
+    dueling: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
@@ -30,20 +52,60 @@ class QNetwork(nn.Module):
         x = nn.relu(nn.Conv(64, (4, 4), strides=(2, 2), padding="VALID", kernel_init=he)(x))
         x = nn.relu(nn.Conv(64, (3, 3), strides=(1, 1), padding="VALID", kernel_init=he)(x))
         x = x.reshape((x.shape[0], -1))
-        x = nn.relu(nn.Dense(512, kernel_init=he)(x))
-        return nn.Dense(self.num_actions, kernel_init=he)(x)
+        if not self.dueling:
+            # Auto-named Dense_0 / Dense_1, as every params file written before the dueling head.
+            x = nn.relu(nn.Dense(512, kernel_init=he)(x))
+            return nn.Dense(self.num_actions, kernel_init=he)(x)
+        value = nn.Dense(1, kernel_init=he, name="value")(
+            nn.relu(nn.Dense(512, kernel_init=he, name="value_hidden")(x)))
+        advantage = nn.Dense(self.num_actions, kernel_init=he, name="advantage")(
+            nn.relu(nn.Dense(512, kernel_init=he, name="advantage_hidden")(x)))
+        return combine_streams(value, advantage)
 
 
 @functools.lru_cache(maxsize=None)
-def q_network(num_actions: int) -> QNetwork:
-    """One QNetwork per action count: its ``apply`` then compares equal across learner states,
-    so jitted functions that carry it as a static field are traced once."""
-    return QNetwork(num_actions)
+def _cached_network(num_actions: int, dueling: bool) -> QNetwork:
+    return QNetwork(num_actions, dueling)
 
 
-def init_params(key: jax.Array, num_actions: int, obs_shape: tuple[int, ...] = OBS_SHAPE):
-    """Fresh params for :class:`QNetwork` from a JAX key (1,686,693 numbers for five actions)."""
-    return QNetwork(num_actions).init(key, jnp.zeros((1, *obs_shape), jnp.uint8))
+def q_network(num_actions: int, dueling: bool = False) -> QNetwork:
+    """One QNetwork per (action count, head): its ``apply`` then compares equal across learner
+    states, so jitted functions that carry it as a static field are traced once.
+
+    The arguments are normalised first: ``q_network(5)`` and ``q_network(5, dueling=False)``
+    must be the same object, since bound methods compare their instance by identity.
+    """
+    return _cached_network(int(num_actions), bool(dueling))
+
+
+def init_params(key: jax.Array, num_actions: int, obs_shape: tuple[int, ...] = OBS_SHAPE, dueling: bool = False):
+    """Fresh params for :class:`QNetwork` from a JAX key.
+
+    1,686,693 numbers for five actions; 3,293,350 with the dueling head (Wang et al. 2016).
+    """
+    return QNetwork(num_actions, dueling).init(key, jnp.zeros((1, *obs_shape), jnp.uint8))
+
+
+class Head(NamedTuple):
+    """Which Q-network a params pytree is for."""
+
+    num_actions: int
+    dueling: bool
+
+
+def head_of(params) -> Head:
+    """The head and action count of a params pytree (``{"params": {...}}``), from its layer names.
+
+    Works on restored state dicts, initialised params and ``jax.eval_shape`` templates alike;
+    raises ValueError when the pytree holds neither head.
+    """
+    try:
+        layers = params["params"]
+        if "advantage" in layers:
+            return Head(int(layers["advantage"]["bias"].shape[0]), True)
+        return Head(int(layers["Dense_1"]["bias"].shape[0]), False)
+    except (KeyError, TypeError, AttributeError, IndexError):
+        raise ValueError("not Q-network params (neither params/Dense_1 nor params/advantage)") from None
 
 
 def num_params(params) -> int:

@@ -44,6 +44,7 @@ class Progress:
     recent_rewards: list = field(default_factory=list)  # last 100 episodes
     recent_wins: list = field(default_factory=list)
     envs: list = field(default_factory=list)  # an Episode per environment
+    restarts: dict = field(default_factory=dict)  # the frontier restarts' archive and draws, if any
 
     @classmethod
     def from_dict(cls, values: dict) -> "Progress":

@@ -131,6 +131,27 @@ class Ring:
             )
         return self.rng.integers(0, self.size, size=batch_size)
 
+    def kept(self, idx: np.ndarray) -> np.ndarray:
+        """Which of the transitions ``idx`` can still be drawn (all of them, unless a buffer loses data)."""
+        return np.ones(np.shape(idx), bool)
+
+    def sample(self, batch_size: int) -> Batch:
+        """A batch drawn uniformly, the same indices for every array; a transition that is not
+        :meth:`kept` is drawn again."""
+        idx = self.sample_indices(batch_size)
+        dead = ~self.kept(idx)
+        while dead.any():
+            idx[dead] = self.rng.integers(0, self.size, size=int(dead.sum()))
+            dead = ~self.kept(idx)
+        return self.gather(idx)
+
+    def update_priorities(self, abs_td) -> None:
+        """Uniform replay keeps no priorities: the |TD errors| of an update are ignored.
+
+        :class:`jax_mario.priority.PrioritizedReplay` uses them; having this here lets the
+        training loop pass them on whichever buffer it holds.
+        """
+
     def _ring_meta(self) -> dict:
         return {"kind": type(self).__name__, "capacity": self.capacity, "size": self.size, "index": self.index,
                 "rng": self.rng.bit_generator.state}
@@ -139,6 +160,8 @@ class Ring:
         if meta.get("kind") != type(self).__name__ or meta["capacity"] != self.capacity:
             raise ValueError(f"holds a {meta.get('kind')} of {meta.get('capacity')} transitions, the config "
                              f"asks for a {type(self).__name__} of {self.capacity}")
+        if "priority" in meta:
+            raise ValueError("holds a prioritized replay buffer, the config asks for uniform replay")
         n = meta["size"]
         for name, dtype in self.SCALARS:
             _copy_in(self, name, arrays, n)
@@ -192,9 +215,8 @@ class ReplayBuffer(Ring):
             self.add(*transition)
         self.current[stream] = next_obs
 
-    def sample(self, batch_size: int) -> Batch:
-        """A batch of transitions, the same indices for every array."""
-        idx = self.sample_indices(batch_size)
+    def gather(self, idx: np.ndarray) -> Batch:
+        """The transitions at ``idx`` as a batch."""
         return Batch(self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx], self.done[idx],
                      self.horizon[idx])
 

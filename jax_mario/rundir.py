@@ -58,15 +58,16 @@ def versions() -> dict:
     return found
 
 
-def write_config(run_dir: Path, config: Config) -> None:
-    """config.json: the settings, the package versions, the git commit and the device."""
-    record = {"config": config.to_dict(), "versions": versions(), "git_commit": git_commit(),
+def write_config(run_dir: Path, config: Config, preset: str | None = None) -> None:
+    """config.json: the settings, the preset they started from (null for none), the package versions,
+    the git commit and the device."""
+    record = {"config": config.to_dict(), "preset": preset, "versions": versions(), "git_commit": git_commit(),
               "device": device_description()}
     atomic_write(Path(run_dir) / "config.json", json.dumps(record, indent=2).encode())
 
 
 def read_config(run_dir: Path) -> Config:
-    """The Config a run was started with, from its config.json."""
+    """The Config a run was started with, from its config.json (its ``preset`` key is only a record)."""
     path = Path(run_dir) / "config.json"
     if not path.exists():
         raise CheckpointError(f"{path}: no such file (is {run_dir} a run directory?)")
@@ -85,8 +86,9 @@ class EpisodeLog:
             with open(self.path, "w", newline="") as f:
                 csv.writer(f).writerow(CSV_COLUMNS)
         else:
-            lines = self.path.read_text().splitlines(keepends=True)[: keep_rows + 1]
-            atomic_write(self.path, "".join(lines).encode())
+            # Bytes, not text: reading text would turn the csv module's \r\n row ends into \n.
+            lines = self.path.read_bytes().splitlines(keepends=True)[: keep_rows + 1]
+            atomic_write(self.path, b"".join(lines))
         self._file = open(self.path, "a", newline="")
         self._writer = csv.writer(self._file)
 

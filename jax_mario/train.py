@@ -40,6 +40,7 @@ from jax_mario.learner import Batch, create_state, update, update_many
 from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.progress import METRICS, Episode, Progress, all_finite, episode_row, metric_rows
 from jax_mario.replay import ReplayBuffer
+from jax_mario.restarts import make_restarts
 
 
 class TrainingError(Exception):
@@ -60,7 +61,13 @@ def make_replay(config: Config, obs_shape: tuple[int, ...]):
     if kind == "auto":
         kind = "frames" if config.buffer_size > 100_000 else "stacks"
     cls = FrameReplayBuffer if kind == "frames" else ReplayBuffer
-    return cls(config.buffer_size, obs_shape, config.seed, config.n_step, config.gamma)
+    buffer = cls(config.buffer_size, obs_shape, config.seed, config.n_step, config.gamma)
+    if config.priority == "none":
+        return buffer
+    from jax_mario.priority import PrioritizedReplay
+
+    beta_steps = config.priority_beta_steps or config.total_steps or 1_000_000
+    return PrioritizedReplay(buffer, config.priority_alpha, config.priority_beta, beta_steps, config.priority_eps)
 
 
 def reserve_acting_device() -> None:
@@ -96,11 +103,13 @@ class Trainer:
         self.config, self.run_dir, self.progress_bar = config, Path(run_dir), progress_bar
         probe = make_environment(config)  # the spaces, before the actors exist (they may be subprocesses)
         num_actions, obs_shape = int(probe.action_space.n), probe.observation_space.shape
+        self.level_start_x = int(probe.reset(seed=config.seed)[1]["x_pos"])  # where from-start episodes begin
         probe.close()
         key = jax.random.key(config.seed)
         init_key, act_key = jax.random.split(key)
         self.learner = create_state(init_key, num_actions, config.variant, config.lr,
-                                    config.gamma, config.target_every, config.huber_delta)
+                                    config.gamma, config.target_every, config.huber_delta,
+                                    dueling=config.dueling)
         self.act_device = acting_device(config.loop)
         self.act_key = jax.device_put(act_key, self.act_device)
         self.acting = jax.device_put(self.learner.params, self.act_device)  # what the actors act on
@@ -110,8 +119,10 @@ class Trainer:
                                       config.epsilon_decay, config.epsilon_steps)
         self.actors = make_actors(config.actors, functools.partial(make_environment, config), config.num_envs,
                                   obs_shape)
+        self.restarts = make_restarts(config.restarts, config.num_envs, config.restart_prob, config.restart_cell,
+                                      config.restart_every, config.seed)
         try:
-            self.p = Progress(envs=[Episode() for _ in range(config.num_envs)])
+            self.p = Progress(envs=[Episode(start_x_pos=self.level_start_x) for _ in range(config.num_envs)])
             self.obs = self.actors.reset(seed=config.seed)
             if resume:
                 self._restore()
@@ -142,9 +153,15 @@ class Trainer:
         if len(self.p.envs) != c.num_envs:
             raise checkpoint.CheckpointError(
                 f"{self.run_dir}/checkpoint: holds {len(self.p.envs)} environments' episodes, the config {c.num_envs}")
-        # Rebuild each episode under way; the replay buffer, each stream's n-step window
-        # included, came back from the checkpoint.
-        self.obs = np.stack([self.actors.replay(i, c.seed, e.actions) for i, e in enumerate(self.p.envs)])
+        try:
+            self.restarts.load_state(self.p.restarts)
+        except (ValueError, KeyError, TypeError) as e:
+            raise checkpoint.CheckpointError(f"{self.run_dir}/checkpoint: the restarts archive does not match: {e}")
+        # Rebuild each episode under way, from the level start through the archived path it
+        # began from, if any; the replay buffer, each stream's n-step window included, came
+        # back from the checkpoint.
+        self.obs = np.stack([self.actors.replay(i, c.seed, self.restarts.path(i) + e.actions)
+                             for i, e in enumerate(self.p.envs)])
         saved = loaded["arrays"].get("obs")
         if saved is not None and (saved.size != self.obs.size or
                                   not np.array_equal(saved.reshape(self.obs.shape), self.obs)):
@@ -167,6 +184,7 @@ class Trainer:
             self._nonfinite = True
             return
         self.p.wall = self._wall()
+        self.p.restarts = self.restarts.state()
         acting = self.acting if self.config.loop == "overlapped" else None
         checkpoint.save_checkpoint(self.run_dir, self.p.steps, self.learner, self.replay,
                                    dataclasses.asdict(self.p), {"obs": self.obs}, acting)
@@ -192,13 +210,27 @@ class Trainer:
             self.replay.record(int(actions[i]), float(rewards[i]), next_obs[i], bool(terminated[i]),
                                bool(truncated[i]), stream=i)
             e.take(actions[i], rewards[i], infos[i]["x_pos"])
+            self.restarts.after_step(self.actors, i, e.actions, int(infos[i]["x_pos"]),
+                                     bool(terminated[i] or truncated[i]))
         before = p.steps
         p.steps += len(p.envs)
         self._learn(before)
         self.obs = obs
         for i in np.flatnonzero(terminated | truncated):
-            self._end_episode(int(i), infos[i], epsilon)
-            self.replay.begin_episode(obs[i], stream=int(i))
+            if not self._end_episode(int(i), infos[i], epsilon):
+                return
+            self._begin_episode(int(i))
+
+    def _begin_episode(self, i: int) -> None:
+        """Environment i's next episode: at the level start (the actors reset it), or, with
+        frontier restarts, maybe from an archived cell."""
+        start = self.restarts.start(self.actors, i)
+        x = self.level_start_x
+        if start is not None:
+            self.obs[i], info = start
+            x = int(info["x_pos"])
+        self.p.envs[i] = Episode(wall=self._wall(), start_x_pos=x, restarted=start is not None)
+        self.replay.begin_episode(self.obs[i], stream=i)
 
     def _learn(self, before: int) -> None:
         """The update calls due between agent steps ``before`` and now: one per train_every x K steps."""
@@ -216,17 +248,22 @@ class Trainer:
                 self.learner, m = update(self.learner, self.replay.sample(c.batch_size))
             else:
                 batches = [self.replay.sample(c.batch_size) for _ in range(k)]
-                self.learner, m = update_many(self.learner, Batch(*(np.stack(x) for x in zip(*batches))))
+                # Uniform batches carry no importance weights: a None field stays None.
+                stacked = (None if x[0] is None else np.stack(x) for x in zip(*batches))
+                self.learner, m = update_many(self.learner, Batch(*stacked))
+            # Each sample's |TD error|: prioritized replay writes them before its next draw, uniform ignores them.
+            self.replay.update_priorities(m["abs_td"])
             p.updates += k
             self._pending.append(tuple(m[name] for name in METRICS))  # on the device until _finite
         if c.loop == "sequential":
             self.acting = self.learner.params  # on the learner's device already
 
-    def _end_episode(self, i: int, info: dict, epsilon: float) -> None:
+    def _end_episode(self, i: int, info: dict, epsilon: float) -> bool:
+        """Log environment i's finished episode; False if the loss went non-finite (the run stops)."""
         p = self.p
         if not self._finite():
             self._nonfinite = True
-            return
+            return False
         now = self._wall()
         p.episodes += 1
         e = p.envs[i]
@@ -236,9 +273,10 @@ class Trainer:
         for name in rundir.CSV_COLUMNS[3:]:
             if np.isfinite(row[name]):  # no loss before learning starts
                 self.tb.add_scalar(f"episode/{name}", row[name], p.steps)
-        p.recent_rewards = (p.recent_rewards + [e.reward])[-100:]
-        p.recent_wins = (p.recent_wins + [row["flag_get"]])[-100:]
-        p.envs[i] = Episode(wall=now)
+        if not e.restarted:  # a restarted episode's flag is not a win, nor its reward comparable
+            p.recent_rewards = (p.recent_rewards + [e.reward])[-100:]
+            p.recent_wins = (p.recent_wins + [row["flag_get"]])[-100:]
+        return True
 
     def close(self) -> None:
         """Close the episode log, TensorBoard writer and environments (:meth:`run` does, when it ends)."""
@@ -275,8 +313,8 @@ class Trainer:
                     t = time.perf_counter()
                     bar.update(p.episodes - last_bar[2])
                     bar.set_postfix(steps=p.steps, sps=f"{(p.steps - last_bar[1]) / (t - last_bar[0]):.0f}",
-                                    R100=f"{np.mean(p.recent_rewards):.0f}",
-                                    win100=f"{100 * np.mean(p.recent_wins):.0f}%",
+                                    R100=f"{np.mean(p.recent_rewards or [np.nan]):.0f}",
+                                    win100=f"{100 * np.mean(p.recent_wins or [np.nan]):.0f}%",
                                     eps=f"{epsilon_at(c, self.schedule, p):.3f}")
                     last_bar = (t, p.steps, p.episodes)
             if not self._nonfinite:

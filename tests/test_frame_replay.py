@@ -44,7 +44,8 @@ def test_same_batches_as_the_simple_buffer(n_step):
     assert (len(simple), simple.index) == (len(lean), lean.index) == (50, total % 50)
     for _ in range(20):
         a, b = simple.sample(16), lean.sample(16)
-        for name, x, y in zip(a._fields, a, b):
+        assert a.weight is None and b.weight is None  # uniform replay: no importance weights
+        for name, x, y in zip(a._fields[:-1], a[:-1], b[:-1]):
             np.testing.assert_array_equal(x, y, err_msg=name)
             assert x.dtype == y.dtype, name
 
@@ -89,8 +90,28 @@ def test_memory_per_transition():
     lean, stacks = frame_transition_bytes((4, 84, 84)), transition_bytes((4, 84, 84))
     assert lean < 7_600 and stacks > 56_000
     assert 1_000_000 * lean < 8e9
-    with pytest.raises(ValueError, match="reset stack"):
-        FrameReplayBuffer(10, SHAPE, seed=0).begin_episode(np.arange(4 * 36, dtype=np.uint8).reshape(SHAPE))
+
+
+def test_an_episode_that_begins_from_a_save_state():
+    """A restarted episode's first stack holds four different frames: the buffer stores them as
+    a chain and returns exactly the stacks the simple buffer stores whole."""
+    r = np.random.default_rng(5)
+    restored = r.integers(0, 256, SHAPE, dtype=np.uint8)
+    data = episodes(seed=9, steps=30)
+    first, rows = data[1]
+    data[1] = (restored, [(a, rew, np.concatenate([restored[1:], nxt[-1:]]) if k == 0 else nxt, te, tr)
+                          for k, (a, rew, nxt, te, tr) in enumerate(rows)])
+    # Each later stack of that episode must continue from the restored one, frame by frame.
+    stacks, fixed = restored, []
+    for a, rew, nxt, te, tr in data[1][1]:
+        stacks = np.concatenate([stacks[1:], nxt[-1:]])
+        fixed.append((a, rew, stacks, te, tr))
+    data[1] = (restored, fixed)
+    lean, whole = feed(FrameReplayBuffer(100, SHAPE, seed=3), data), feed(ReplayBuffer(100, SHAPE, seed=3), data)
+    for _ in range(5):
+        a, b = lean.sample(16), whole.sample(16)
+        for x, y in zip(a[:-1], b[:-1]):
+            np.testing.assert_array_equal(x, y)
 
 
 @pytest.mark.parametrize("n_step", [1, 3])

@@ -51,6 +51,25 @@ def test_k_updates_per_call_still_learn(tmp_path):
     assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
 
 
+def test_the_dueling_head_learns_the_corridor(tmp_path):
+    """--dueling (Wang et al. 2016, equation 9): the same run with value and advantage streams learns too."""
+    config = corridor_config("ddqn", tmp_path / "dueling").replace(dueling=True)
+    assert Trainer(config, tmp_path / "dueling", progress_bar=False).run() == 0
+    params = load_params(tmp_path / "dueling" / "params.msgpack", num_actions=2, dueling=True)
+    assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
+
+
+@pytest.mark.parametrize("replay", ["stacks", "frames"])
+def test_prioritized_replay_learns_the_corridor(tmp_path, replay):
+    """--priority proportional (Schaul et al. 2016), either layout; one update per 4 agent steps
+    (201 updates) keeps the test short, and still learns."""
+    config = corridor_config("ddqn", tmp_path / replay).replace(priority="proportional", replay=replay,
+                                                                train_every=4)
+    assert Trainer(config, tmp_path / replay, progress_bar=False).run() == 0
+    params = load_params(tmp_path / replay / "params.msgpack", num_actions=2)
+    assert evaluate(make_environment(config), params, episodes=1, epsilon=0.0)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
+
+
 @pytest.mark.parametrize("loop", ["overlapped", "sequential"])
 def test_two_environments_learn_with_either_loop(tmp_path, loop):
     """The same 1,000 agent steps from two environments (500 each) learn the corridor too."""

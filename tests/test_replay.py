@@ -26,7 +26,8 @@ def test_ring_overwrites_the_oldest():
 def test_sample_uses_the_same_indices_for_every_array():
     buf = filled(capacity=50, n=30)
     batches = [buf.sample(25) for _ in range(8)]
-    b = type(batches[0])(*(np.concatenate(arrays) for arrays in zip(*batches)))
+    assert all(batch.weight is None for batch in batches)  # uniform replay: no importance weights
+    b = type(batches[0])(*(np.concatenate(arrays) for arrays in list(zip(*batches))[:-1]))
     k = b.action
     assert k.max() < 30  # only the filled part
     assert (b.obs == k[:, None, None, None]).all()

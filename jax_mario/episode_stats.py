@@ -1,0 +1,49 @@
+"""Statistics of a run's episodes.csv that keep the bookkeeping honest.
+
+With frontier restarts (``--restarts frontier``) some episodes begin from an archived
+state further into the level (``restarted`` = 1). They help learning but prove nothing
+about playing the level: every win rate and first flag the project reports counts only
+episodes that began at the level start (``restarted`` = 0). Logs written before restarts
+existed read as all from the start (rundir.read_episodes fills the column with 0).
+
+The functions take the columns :func:`jax_mario.rundir.read_episodes` returns.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def restarted_mask(episodes: dict) -> np.ndarray:
+    """True for each episode that began from the archive rather than the level start."""
+    return np.asarray(episodes["restarted"], float) != 0
+
+
+def select(episodes: dict, keep) -> dict:
+    """The same columns, only the rows where ``keep`` (a boolean sequence) is true."""
+    keep = np.asarray(keep, bool)
+    return {column: [v for v, k in zip(values, keep) if k] for column, values in episodes.items()}
+
+
+def from_start(episodes: dict) -> dict:
+    """Only the episodes that began at the level start."""
+    return select(episodes, ~restarted_mask(episodes))
+
+
+def flag_counts(episodes: dict) -> tuple[int, int]:
+    """(flags of episodes from the level start, flags of restarted episodes); only the first are wins."""
+    flag = np.asarray(episodes["flag_get"], float) != 0
+    restarted = restarted_mask(episodes)
+    return int((flag & ~restarted).sum()), int((flag & restarted).sum())
+
+
+def first_flag(episodes: dict) -> dict | None:
+    """The first episode from the level start that reached the flag: its agent steps (at its end),
+    episode number and training wall seconds; None if there is none. Restarted flags do not count."""
+    flag = np.asarray(episodes["flag_get"], float) != 0
+    hits = np.flatnonzero(flag & ~restarted_mask(episodes))
+    if len(hits) == 0:
+        return None
+    i = int(hits[0])
+    return {"agent_steps": int(episodes["agent_steps"][i]), "episode": int(episodes["episode"][i]),
+            "wall_seconds": float(episodes["wall_seconds"][i])}

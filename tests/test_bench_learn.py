@@ -1,0 +1,68 @@
+"""bench.py learn: --seeds, and runs that span sessions (continued, skipped, or refused).
+
+On the corridor with small settings: a few hundred agent steps a call.
+"""
+
+import json
+
+import pytest
+
+from jax_mario.bench import main as bench_main
+from jax_mario.bench_runs import parse_seeds
+from tests.runs import rows
+
+TINY = ["learn", "--env", "corridor", "--seeds", "0", "--eval-episodes", "2", "--buffer-size", "300",
+        "--learning-starts", "60", "--no-progress", "--json"]
+
+
+def bench(capsys, root, *flags) -> tuple[int, dict | None, str]:
+    code = bench_main([*TINY, "--run-root", str(root), *flags])
+    out, err = capsys.readouterr()
+    return code, json.loads(out) if code == 0 else None, err
+
+
+@pytest.mark.parametrize("text, seeds", [("0", [0]), ("0,1,2", [0, 1, 2]), (" 3, 1", [3, 1])])
+def test_seeds_parse(text, seeds):
+    assert parse_seeds(text) == seeds
+
+
+@pytest.mark.parametrize("text", ["", "0,,1", "-1", "a", "1.5", "0,1,0"])
+def test_bad_seeds_exit_2(text, capsys, tmp_path):
+    with pytest.raises(SystemExit) as e:
+        bench_main(["learn", "--seeds", text, "--run-root", str(tmp_path)])
+    assert e.value.code == 2
+    assert "--seeds" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_run_is_trained_then_skipped_then_continued_and_another_config_refused(capsys, tmp_path):
+    code, first, _ = bench(capsys, tmp_path, "--total-steps", "120")
+    assert code == 0
+    (seed,) = first["seeds"]
+    run_dir = tmp_path / "learn-seed0"
+    assert seed["run_dir"] == str(run_dir) and (seed["status"], seed["agent_steps"]) == ("new", 120)
+    assert json.loads((run_dir / "config.json").read_text())["preset"] is None
+    log = (run_dir / "episodes.csv").read_bytes()
+    assert seed["train_flags_from_start"] == sum(r["flag_get"] == "1" for r in rows(run_dir))
+    assert seed["train_flags_restarted"] == 0
+    assert {"win_rate", "mean_max_x_pos", "max_max_x_pos"} <= set(seed["eval"])
+    assert seed["ratio"] == pytest.approx(seed["eval"]["mean_max_x_pos"] / seed["random"]["mean_max_x_pos"])
+
+    # The same command again: nothing trained, the same figures.
+    code, again, _ = bench(capsys, tmp_path, "--total-steps", "120")
+    assert code == 0 and again["seeds"][0].pop("status") == "done" and seed.pop("status") == "new"
+    assert again["seeds"][0] == seed and again["ratio"] == first["ratio"]
+    assert (run_dir / "episodes.csv").read_bytes() == log
+
+    # A larger budget continues the run; it keeps its epsilon schedule (40 % of its first budget).
+    code, more, _ = bench(capsys, tmp_path, "--total-steps", "200")
+    assert code == 0
+    (seed,) = more["seeds"]
+    assert (seed["status"], seed["agent_steps"]) == ("continue", 200)
+    assert seed["config_changes"] == {"epsilon_steps": 48} and more["settings"]["epsilon_steps"] == 80
+    continued = (run_dir / "episodes.csv").read_bytes()
+    assert continued.startswith(log) and len(continued) > len(log)
+
+    # Another config in the same run directory is refused, naming what differs.
+    code, _, err = bench(capsys, tmp_path, "--total-steps", "200", "--lr", "0.001")
+    assert code == 1 and "lr 0.00025 there, 0.001 here" in err and err.count("\n") == 1

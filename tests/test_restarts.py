@@ -1,0 +1,253 @@
+"""Frontier restarts: save states on the real emulator, the archive's draws, exact resume."""
+
+import json
+
+import numpy as np
+import pytest
+
+from jax_mario.actors import ThreadActors, make_actors
+from jax_mario.cli import train_main
+from jax_mario.config import Config
+from jax_mario.corridor import Corridor
+from jax_mario.env import make_env
+from jax_mario.restarts import Archive, FrontierRestarts, cell_weights, make_restarts
+from jax_mario.train import Trainer
+from runs import rows, train, untimed
+
+# Run right with jumps: survives the first Goomba and gets past x_pos 400 within 60 steps.
+RUN = [4] * 12 + [1] * 4
+
+
+def run_actions(n: int) -> list[int]:
+    return (RUN * (n // len(RUN) + 1))[:n]
+
+
+def play(env, actions):
+    out = []
+    for a in actions:
+        obs, r, terminated, truncated, info = env.step(a)
+        out.append((obs, r, terminated, truncated, info))
+        if terminated or truncated:
+            break
+    return out
+
+
+@pytest.mark.parametrize("reward", ["paper", "package"])
+def test_a_restored_episode_goes_on_exactly_as_the_original(reward):
+    """After a restore, frames, rewards, terminations and infos are those the original episode
+    produced from that state, in another environment instance too; the first step pays x
+    progress from the saved x_pos, not from the level start."""
+    actions = run_actions(70)
+    original = make_env(reward=reward, stall_steps=30)
+    original.reset(seed=0)
+    before = play(original, actions[:30])
+    saved = original.snapshot()
+    x_saved = before[-1][4]["x_pos"]
+    assert x_saved > 200
+    after = play(original, actions[30:])
+
+    other = make_env(reward=reward, stall_steps=30)
+    other.reset(seed=3)
+    play(other, [0, 0, 2])  # somewhere else entirely first
+    obs, info = other.restore(saved)
+    np.testing.assert_array_equal(obs, before[-1][0])
+    assert info["x_pos"] == x_saved and info["time"] == before[-1][4]["time"]
+    again = play(other, actions[30:])
+    assert len(again) == len(after) > 10
+    for (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) in zip(after, again):
+        np.testing.assert_array_equal(o1, o2)
+        assert (r1, te1, tr1) == (r2, te2, tr2)
+        assert i1 == i2
+    # The first step's reward is a few pixels of progress, not the ~200 px jump from the start.
+    assert abs(again[0][1]) <= 4 * 3 + 1
+
+
+def test_a_finished_episode_has_no_snapshot():
+    env = make_env()
+    env.reset()
+    play(env, [0] * 3000)  # stands still until the clock runs out: terminated
+    with pytest.raises(RuntimeError, match="finished episode"):
+        env.snapshot()
+
+
+def test_replaying_the_path_returns_to_the_same_state_as_the_save():
+    """The actors return to a cell from their cached save state, or, without one (another
+    process, or after a resume), by replaying the path: the same observation and info."""
+    actions = run_actions(40)
+    hit, miss = ThreadActors(make_env, 1), ThreadActors(make_env, 1)
+    try:
+        hit.reset(seed=0)
+        miss.reset(seed=0)
+        for a in actions:
+            hit.step([a])
+        hit.save(0, 7)
+        assert 7 not in miss.saves
+        o1, i1 = hit.restore(0, 7, actions)
+        o2, i2 = miss.restore(0, 7, actions)
+        np.testing.assert_array_equal(o1, o2)
+        assert i1 == i2 and 7 in miss.saves
+        s1, s2 = hit.step([1]), miss.step([1])
+        np.testing.assert_array_equal(s1[0], s2[0])
+        assert s1[5] == s2[5]
+    finally:
+        hit.close()
+        miss.close()
+
+
+def test_process_actors_restore_the_same_state_as_threads():
+    actions = run_actions(24)
+    threads, procs = make_actors("threads", make_env, 1), make_actors("processes", make_env, 1)
+    try:
+        for actors in (threads, procs):
+            actors.reset(seed=0)
+            for a in actions:
+                actors.step([a])
+            actors.save(0, 1)
+            actors.step([0])
+        o1, i1 = threads.restore(0, 1, actions)
+        o2, i2 = procs.restore(0, 1, actions)
+        np.testing.assert_array_equal(o1, o2)
+        assert i1 == i2
+        procs.forget(0, 1)
+        o3, _ = procs.restore(0, 1, actions)  # no save left in the worker: replays the path
+        np.testing.assert_array_equal(o1, o3)
+    finally:
+        threads.close()
+        procs.close()
+
+
+def test_cell_weights_and_probabilities_by_hand():
+    np.testing.assert_allclose(cell_weights([0, 3], [8, 0]), [1 + 1 / 3, 1 / 2 + 1])
+    a = Archive(32)
+    a.add(1, [], 40)
+    a.add(3, [1, 1], 100)
+    a.add(3, [4], 101)  # a cell keeps the first state that reached it
+    assert a.cells[3].path == [1, 1] and a.cell_of(100) == 3
+    a.cells[1].chosen, a.cells[1].seen = 0, 8
+    a.cells[3].chosen = 3
+    keys, p = a.probabilities()
+    assert keys == [1, 3]
+    np.testing.assert_allclose(p, np.array([4 / 3, 3 / 2]) / (4 / 3 + 3 / 2))
+    rng = np.random.default_rng(0)
+    draws = [a.choose(rng) for _ in range(2000)]
+    assert a.cells[1].chosen + a.cells[3].chosen == 2003
+    # The often-seen cell keeps a seen term of 1/3, the never-seen one of 1, while both chosen
+    # terms shrink: the frontier cell is drawn about three times in four.
+    assert 400 < draws.count(1) < 700 and draws.count(1) + draws.count(3) == 2000
+
+
+class Recorder:
+    """Actors stand-in that records the save-state calls (the archive's own logic under test)."""
+
+    def __init__(self):
+        self.calls = []
+
+    def save(self, i, key):
+        self.calls.append(("save", i, key))
+
+    def forget(self, i, key):
+        self.calls.append(("forget", i, key))
+
+    def restore(self, i, key, path):
+        self.calls.append(("restore", i, key, list(path)))
+        return np.zeros((4, 84, 84), np.uint8), {"x_pos": 0}
+
+
+def test_a_state_enters_the_archive_only_once_it_has_survived_a_save_interval():
+    r, actors = FrontierRestarts(2, prob=1.0, cell_width=10, every=2, seed=0), Recorder()
+    acts = []
+    for t, x in enumerate([5, 12, 14, 25], start=1):  # save points at t = 2 (x 12) and t = 4 (x 25)
+        acts.append(t)
+        r.after_step(actors, 0, acts, x, ended=False)
+    assert actors.calls == [("save", 0, 1), ("save", 0, 2)]
+    assert list(r.archive.cells) == [1] and r.archive.cells[1].path == [1, 2]
+    r.after_step(actors, 1, [9, 9], 27, ended=False)  # cell 2 is on offer in stream 0 already
+    assert actors.calls[-1] == ("save", 0, 2)
+    r.after_step(actors, 0, acts + [5], 3, ended=True)  # died: the offer of cell 2 is withdrawn
+    assert actors.calls[-1] == ("forget", 0, 2) and 2 not in r.archive
+    assert r.start(actors, 0) is not None and actors.calls[-1] == ("restore", 0, 1, [1, 2])
+    assert r.path(0) == [1, 2]
+    # A later save point of the restarted episode stores the start's path before its own actions.
+    r.after_step(actors, 0, [3, 3], 31, ended=False)
+    r.after_step(actors, 0, [3, 3, 4, 4], 45, ended=False)
+    assert r.archive.cells[3].path == [1, 2, 3, 3]
+
+
+def test_restart_draws_and_state_round_trip():
+    r = FrontierRestarts(1, prob=0.5, cell_width=10, every=1, seed=4)
+    actors = Recorder()
+    for t in range(1, 6):
+        r.after_step(actors, 0, list(range(t)), 10 * t, ended=False)
+    copy = FrontierRestarts(1, prob=0.5, cell_width=10, every=1, seed=99)
+    copy.load_state(json.loads(json.dumps(r.state())))
+    starts = [(r.start(actors, 0) is not None, r.path(0)) for _ in range(50)]
+    assert starts == [(copy.start(actors, 0) is not None, copy.path(0)) for _ in range(50)]
+    restarted = sum(s for s, _ in starts)
+    assert 12 < restarted < 38  # Binomial(50, 0.5): within 3.6 standard deviations
+    with pytest.raises(ValueError, match="valid choices are 'none', 'frontier'"):
+        make_restarts("always", 1, 0.5, 10, 1, 0)
+
+
+CORRIDOR = ["--env", "corridor", "--restarts", "frontier", "--restart-cell", "1", "--restart-every", "1",
+            "--restart-prob", "0.5", "--learning-starts", "32", "--epsilon-schedule", "linear",
+            "--epsilon-steps", "200"]
+
+
+@pytest.mark.parametrize("envs", ["1", "2"])
+def test_resume_with_restarts_equals_one_go(tmp_path, envs):
+    flags = [*CORRIDOR, "--num-envs", envs, "--replay", "frames", "--n-step", "2"]
+    assert train(tmp_path / "one", *flags, "--total-steps", "400", "--episodes", "100000") == 0
+    assert train(tmp_path / "split", *flags, "--total-steps", "200", "--episodes", "100000") == 0
+    assert train_main(["--resume", str(tmp_path / "split"), "--total-steps", "400", "--no-progress"]) == 0
+    one, split = rows(tmp_path / "one"), rows(tmp_path / "split")
+    assert untimed(one) == untimed(split)
+    assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "split" / "params.msgpack").read_bytes()
+    restarted = [r for r in one if r["restarted"] == "1"]
+    assert restarted and all(int(r["start_x_pos"]) >= 1 for r in restarted)
+    assert any(r["restarted"] == "0" for r in one)
+
+
+def test_mario_run_with_restarts_logs_its_starts_and_counts_only_from_start_wins(tmp_path):
+    config = Config(restarts="frontier", restart_prob=1.0, restart_cell=16, restart_every=4, buffer_size=300,
+                    stall_steps=8, train_every=4, total_steps=400, episodes=10**6, seed=2,
+                    run_dir=str(tmp_path / "run"))
+    t = Trainer(config, tmp_path / "run", progress_bar=False)
+    assert t.run() == 0
+    episodes = rows(tmp_path / "run")
+    starts = [int(r["start_x_pos"]) for r in episodes]
+    assert starts[0] == t.level_start_x == 40  # the first episode begins at the level start
+    assert any(r["restarted"] == "1" and int(r["start_x_pos"]) > 40 for r in episodes)
+    from_start = [r for r in episodes if r["restarted"] == "0"]
+    assert len(t.p.recent_rewards) == min(100, len(from_start))
+    saved = json.loads((tmp_path / "run" / "checkpoint" / "step-0000000400" / "progress.json").read_text())
+    assert saved["progress"]["restarts"]["archive"]["cells"]
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--restarts", "always"], "invalid choice: 'always'"),
+    (["--restart-prob", "1.5"], "--restart-prob: must be in [0, 1]"),
+    (["--restart-cell", "0"], "--restart-cell: must be >= 1"),
+    (["--restart-every", "0"], "--restart-every: must be >= 1"),
+])
+def test_bad_restart_flags_exit_2(tmp_path, capsys, flags, message):
+    with pytest.raises(SystemExit) as e:
+        train(tmp_path / "run", "--env", "corridor", *flags)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()
+
+
+def test_corridor_snapshot_round_trip():
+    env = Corridor()
+    env.reset()
+    env.step(1)
+    saved = env.snapshot()
+    first = [env.step(1) for _ in range(2)]
+    env.reset()
+    obs, info = env.restore(saved)
+    assert info["x_pos"] == 2
+    second = [env.step(1) for _ in range(2)]
+    for a, b in zip(first, second):
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[1:] == b[1:]
