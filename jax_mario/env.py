@@ -22,12 +22,13 @@ from __future__ import annotations
 import operator
 from dataclasses import dataclass
 
-import cv2
 import gymnasium as gym
 import numpy as np
 from gym_super_mario_bros import SuperMarioBrosEnv
 from gym_super_mario_bros.actions import COMPLEX_MOVEMENT, RIGHT_ONLY, SIMPLE_MOVEMENT
 from nes_py.wrappers import JoypadSpace
+
+from jax_mario.preprocessing import FRAME_SIZE, downsample, max_pool, paper_frame_reward  # noqa: F401 (re-exported)
 
 # Section 2.4: Stay Still, Move Right, Jump, Jump Right, High Jump.
 PAPER_ACTIONS = (("NOOP",), ("right",), ("A",), ("right", "A"), ("right", "A", "B"))
@@ -41,14 +42,6 @@ ACTION_SETS = {
 REWARDS = ("paper", "package")
 WORLDS = range(1, 9)
 STAGES = range(1, 5)
-FRAME_SIZE = 84
-
-# Section 2.3: death penalty and the clip of the per-frame reward.
-DEATH_PENALTY = -25
-REWARD_CLIP = 15
-# A jump of x_pos by more than this in one frame is a reset or warp, not progress.
-MAX_FRAME_DX = 5
-
 
 # gym-super-mario-bros' Python-side reward trackers, which the emulator's save states do not hold.
 PACKAGE_TRACKERS = ("_time_last", "_x_position_max", "_score_last", "_coins_last", "_status_last",
@@ -81,34 +74,6 @@ def action_bytes(action_set: str) -> tuple[int, ...]:
         int(np.bitwise_or.reduce([button_map[b] for b in buttons]))
         for buttons in ACTION_SETS[action_set]
     )
-
-
-def paper_frame_reward(
-    x_pos: int, x_last: int, time: int, time_last: int, dying: bool
-) -> tuple[float, float]:
-    """The paper's reward for one emulator frame (section 2.3), unclipped and clipped.
-
-    r = clip(V + C + D, -15, 15) with V = x_pos - x_last (0 when |V| > 5: a reset
-    or warp, not a move), C = time - time_last (0 when the clock goes up, so -1 on
-    a tick) and D = -25 on a frame where Mario is dying or dead.
-    """
-    v = x_pos - x_last
-    if abs(v) > MAX_FRAME_DX:
-        v = 0
-    c = min(time - time_last, 0)
-    d = DEATH_PENALTY if dying else 0
-    r = float(v + c + d)
-    return r, float(min(max(r, -REWARD_CLIP), REWARD_CLIP))
-
-
-def max_pool(older: np.ndarray, newer: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """Pixel-wise max of two consecutive frames (Mnih et al. 2015), removing NES sprite flicker."""
-    return np.maximum(older, newer, out=out)
-
-
-def downsample(gray: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """A 240x256 grayscale screen resized to 84x84 uint8 (section 2.2), area-averaged as the Atari DQN."""
-    return cv2.resize(gray, (FRAME_SIZE, FRAME_SIZE), dst=out, interpolation=cv2.INTER_AREA)
 
 
 def _check_choice(name: str, value, choices) -> None:

@@ -34,6 +34,7 @@ from jax_mario import checkpoint, rundir
 from jax_mario.actors import ActorError, make_actors
 from jax_mario.config import Config
 from jax_mario.corridor import Corridor
+from jax_mario.devices import acting_device, reserve_acting_device  # noqa: F401 (bin/ and tests import it here)
 from jax_mario.env import make_env
 from jax_mario.exploration import make_schedule, make_stepped_policy
 from jax_mario.learner import Batch, create_state, update, update_many
@@ -68,27 +69,6 @@ def make_replay(config: Config, obs_shape: tuple[int, ...]):
 
     beta_steps = config.priority_beta_steps or config.total_steps or 1_000_000
     return PrioritizedReplay(buffer, config.priority_alpha, config.priority_beta, beta_steps, config.priority_eps)
-
-
-def reserve_acting_device() -> None:
-    """Ask JAX for a second CPU device; call before any JAX operation, else this does nothing.
-
-    XLA:CPU runs one device's computations in dispatch order, so an action asked for
-    while an update runs would wait for it: the overlapped loop acts on the second device.
-    """
-    try:
-        jax.config.update("jax_num_cpu_devices", 2)
-    except RuntimeError:  # the backends have started: acting shares the learner's device
-        pass
-
-
-def acting_device(loop: str):
-    """Where the actors' forward passes run: beside the learner's update when overlapped (the
-    host CPU, or its second device on a CPU-only machine), on the learner's device when sequential."""
-    if loop == "sequential":
-        return jax.devices()[0]
-    cpus = jax.devices("cpu")
-    return cpus[1] if jax.default_backend() == "cpu" and len(cpus) > 1 else cpus[0]
 
 
 def epsilon_at(config: Config, schedule, p: Progress) -> float:
