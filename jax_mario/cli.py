@@ -197,7 +197,8 @@ def plot_main(argv: list[str] | None = None) -> int:
             window = args.window or 500
             for variant, c in figure1([Path(r) for r in args.paths], output, window).items():
                 print(f"{variant}: {c['runs']} run(s), {c['episodes']} episodes, last {window}: reward "
-                      f"{c['reward'][-1]:.0f}, wins {c['win_percent'][-1]:.1f} %")
+                      f"{c['reward'][-1]:.0f}, wins {c['win_percent'][-1]:.1f} % (episodes from the level start; "
+                      f"{c['restarted_left_out']} restarted left out)")
         else:
             message = _diagnose(name, Path(args.paths[0]), output, args.window)
             if message is not None:
@@ -227,6 +228,7 @@ def _diagnose(name: str, path: Path, output: Path, window: int | None) -> str | 
             log = (lambda m: print(m, file=sys.stderr))
             strip = cached_level_strip(config.world, config.stage, path.parent / ".level-cache", log)
         summary = diagnostics.death_map(path, output, strip)
-        print(f"{summary['episodes']} episodes, {summary['flags']} flags; most common end x_pos "
-              f"(32-px bins, episodes): {summary['most_common_end_x']}")
+        print(f"{summary['episodes']} episodes from the level start, {summary['flags']} flags "
+              f"({summary['restarted_episodes']} restarted, {summary['restarted_flags']} of them at the flag); "
+              f"most common end x_pos (32-px bins, episodes): {summary['most_common_end_x']}")
     return None

@@ -77,3 +77,17 @@ def test_two_environments_learn_with_either_loop(tmp_path, loop):
     assert Trainer(config, tmp_path / loop, progress_bar=False).run() == 0
     params = load_params(tmp_path / loop / "params.msgpack", num_actions=2)
     assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
+
+
+def test_all_levers_together_learn_the_corridor(tmp_path):
+    """The flag preset's levers at once: frontier restarts (here cells of one corridor cell, a
+    save point every step), prioritized replay and the dueling head. Evaluation starts at the
+    corridor's start, as every evaluation does."""
+    config = corridor_config("ddqn", tmp_path / "all").replace(
+        restarts="frontier", restart_prob=0.5, restart_cell=1, restart_every=1, priority="proportional",
+        dueling=True)
+    t = Trainer(config, tmp_path / "all", progress_bar=False)
+    assert t.run() == 0
+    assert len(t.restarts.archive) >= 2  # cells were archived, and episodes began from them
+    params = load_params(tmp_path / "all" / "params.msgpack", num_actions=2, dueling=True)
+    assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN

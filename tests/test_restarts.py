@@ -251,3 +251,19 @@ def test_corridor_snapshot_round_trip():
     for a, b in zip(first, second):
         np.testing.assert_array_equal(a[0], b[0])
         assert a[1:] == b[1:]
+
+
+def test_mario_resume_with_every_lever_equals_one_go(tmp_path):
+    """On the emulator, two environments, frontier restarts (returns from cached save states in
+    one go, by replaying paths after the resume), prioritized frame replay, 2-step returns and
+    the dueling head: 200 + resume + 200 agent steps = 400 in one go."""
+    flags = ["--restarts", "frontier", "--restart-prob", "1.0", "--restart-cell", "16", "--restart-every", "4",
+             "--priority", "proportional", "--priority-beta-steps", "400", "--dueling", "--num-envs", "2",
+             "--replay", "frames", "--n-step", "2", "--train-every", "8", "--episodes", "100000"]
+    assert train(tmp_path / "one", *flags, "--total-steps", "400") == 0
+    assert train(tmp_path / "split", *flags, "--total-steps", "200") == 0
+    assert train_main(["--resume", str(tmp_path / "split"), "--total-steps", "400", "--no-progress"]) == 0
+    one = rows(tmp_path / "one")
+    assert untimed(one) == untimed(rows(tmp_path / "split"))
+    assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "split" / "params.msgpack").read_bytes()
+    assert any(r["restarted"] == "1" for r in one)
