@@ -76,11 +76,10 @@ def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: b
     verb = "continuing" if run.status == "continue" else "training"
     progress(f"seed {run.seed}: {verb} {run.config.variant} from {run.steps} to {total} agent steps in {run.run_dir}")
     try:
-        trainer = Trainer(run.config, run.run_dir, resume=run.status == "continue", progress_bar=progress_bar)
+        trainer = Trainer(run.config, run.run_dir, resume=run.status == "continue", progress_bar=progress_bar,
+                          preset=preset)
     except (CheckpointError, MemoryError, ActorError) as e:
         raise LearnError(str(e)) from None
-    if run.status == "new":  # the Trainer wrote config.json without the preset's name
-        rundir.write_config(run.run_dir, run.config, preset=preset)
     if trainer.run() != 0:
         raise LearnError(f"training seed {run.seed} failed (see above): {run.run_dir}")
     return trained_so_far(run.run_dir)[0] >= total  # short of it: a signal stopped the run, with a checkpoint

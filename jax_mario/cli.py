@@ -75,11 +75,9 @@ def train_main(argv: list[str] | None = None) -> int:
         print(describe(preset, args), file=sys.stderr)
     print(f"config: {config}\ndevice: {rundir.device_description()}\nrun directory: {run_dir}", file=sys.stderr)
     try:
-        trainer = Trainer(config, run_dir, resume=resume is not None, progress_bar=progress_bar)
+        trainer = Trainer(config, run_dir, resume=resume is not None, progress_bar=progress_bar, preset=preset)
     except (CheckpointError, MemoryError, ActorError) as e:
         return _fail(str(e))
-    if preset is not None:  # the Trainer wrote config.json without it
-        rundir.write_config(run_dir, config, preset=preset)
     replay = trainer.replay
     print(f"replay buffer: {replay.capacity:,} transitions, {replay.nbytes / 1e9:.2f} GB of preallocated arrays",
           file=sys.stderr)

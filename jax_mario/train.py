@@ -79,7 +79,8 @@ def epsilon_at(config: Config, schedule, p: Progress) -> float:
 class Trainer:
     """Owns a run's pieces; :meth:`run` trains until a budget is spent or a signal arrives."""
 
-    def __init__(self, config: Config, run_dir: Path, resume: bool = False, progress_bar: bool = True):
+    def __init__(self, config: Config, run_dir: Path, resume: bool = False, progress_bar: bool = True,
+                 preset: str | None = None):
         self.config, self.run_dir, self.progress_bar = config, Path(run_dir), progress_bar
         probe = make_environment(config)  # the spaces, before the actors exist (they may be subprocesses)
         num_actions, obs_shape = int(probe.action_space.n), probe.observation_space.shape
@@ -108,7 +109,7 @@ class Trainer:
                 self._restore()
             else:
                 self.run_dir.mkdir(parents=True, exist_ok=True)
-                rundir.write_config(self.run_dir, config)
+                rundir.write_config(self.run_dir, config, preset)  # the preset's name, if any, too
                 for i, obs in enumerate(self.obs):
                     self.replay.begin_episode(obs, stream=i)
         except BaseException:
