@@ -44,7 +44,7 @@ $(VPY):
 
 # Reinstall only when the project's metadata changes.
 $(STAMP): pyproject.toml | $(VPY)
-	$(VPY) -m pip install --quiet -e '.[test]'
+	$(VPY) -m pip install --quiet -e '.[test,sweep]'
 	@touch $@
 
 clean:

@@ -1,0 +1,10 @@
+#!/usr/bin/env python
+"""IQM, bootstrap confidence intervals and probability of improvement over runs:
+`python bin/compare.py DIR... [--group-by FIELD] [--metric win_rate|max_x|first_flag]`."""
+
+import sys
+
+from jax_mario.compare import main
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,236 @@
+"""Statistics over training runs: `python bin/compare.py DIR... [--group-by FIELD] [--metric M]`.
+
+Each run gets one score, from the episodes that began at the level start only (restarted == 0,
+see jax_mario.episode_stats); runs are grouped by a Config field (or the preset) and each group
+is summarised as rliable does (Agarwal et al. 2021, "Deep RL at the edge of the statistical
+precipice"): the interquartile mean (IQM) with a 95 % percentile bootstrap confidence interval,
+and the probability of improvement of each group over each other one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from jax_mario.checkpoint import CheckpointError
+from jax_mario.cli import Parser, _fail
+from jax_mario.config import Config
+from jax_mario.episode_stats import first_flag, from_start
+from jax_mario.plot import trailing_mean
+from jax_mario.rundir import read_config, read_episodes
+
+METRICS = ("win_rate", "max_x", "first_flag")
+GROUP_FIELDS = tuple(f.name for f in dataclasses.fields(Config)) + ("preset",)
+FORMATS = (".png", ".pdf", ".svg")
+GRID_POINTS = 200
+
+
+def find_runs(paths: list) -> list[Path]:
+    """The run directories (those holding config.json) among ``paths`` and their immediate
+    subdirectories, without repeats, sorted by name. Raises ValueError for a path that is neither
+    a run directory nor a directory holding any."""
+    runs = {}
+    for p in map(Path, paths):
+        if not p.is_dir():
+            raise ValueError(f"{p}: no such directory")
+        found = [p] if (p / "config.json").is_file() else \
+            [d for d in p.iterdir() if d.is_dir() and (d / "config.json").is_file()]
+        if not found:
+            raise ValueError(f"{p}: neither a run directory (no config.json) nor an experiment directory "
+                             "with run directories in it: no runs found")
+        runs.update({d.resolve(): d for d in found})
+    return sorted(runs.values(), key=lambda d: (d.name, str(d)))
+
+
+def group_name(run_dir: Path, field: str) -> str:
+    """str() of the run's Config ``field``, or of config.json's top-level ``preset`` key."""
+    if field == "preset":
+        read_config(run_dir)  # a one-line CheckpointError for a broken config.json
+        return str(json.loads((Path(run_dir) / "config.json").read_text()).get("preset"))
+    return str(getattr(read_config(run_dir), field))
+
+
+def run_score(episodes: dict, metric: str, window: int) -> tuple[float, bool]:
+    """(score, censored) of one run, from its episodes from the level start only.
+
+    win_rate: the share of flags among the last ``window`` of them (all, if fewer); max_x: the
+    mean max_x_pos over those; first_flag: the agent steps of the first flag from the start, or,
+    without one, the run's total agent steps (its last row) and censored = True.
+    Raises ValueError when the run has no episode from the level start.
+    """
+    start = from_start(episodes)
+    if not start["episode"]:
+        raise ValueError("no episodes from the level start")
+    if metric == "first_flag":
+        hit = first_flag(episodes)
+        return (float(hit["agent_steps"]), False) if hit else (float(episodes["agent_steps"][-1]), True)
+    column = {"win_rate": "flag_get", "max_x": "max_x_pos"}[metric]
+    last = np.asarray(start[column][-window:], float)
+    return float((last != 0).mean() if metric == "win_rate" else last.mean()), False
+
+
+def iqm(scores) -> float:
+    """Interquartile mean: the mean of the middle 50 % (scipy.stats.trim_mean(scores, 0.25), as rliable)."""
+    return float(stats.trim_mean(np.asarray(scores, float), 0.25))
+
+
+def iqm_ci(scores, resamples: int = 10_000, seed: int = 0) -> tuple[float, float]:
+    """95 % percentile bootstrap confidence interval of the IQM over runs.
+
+    One task (1-1), so rliable's stratified bootstrap is the plain bootstrap over the runs of the
+    group, with np.random.default_rng(seed): the same arguments give the same interval. A group of
+    one run, or whose scores are all equal, has the degenerate interval [iqm, iqm] (no bootstrap:
+    scipy warns or fails on degenerate data).
+    """
+    scores = np.asarray(scores, float)
+    value = iqm(scores)
+    if len(scores) < 2 or np.all(scores == scores[0]):
+        return value, value
+    ci = stats.bootstrap((scores,), lambda s, axis: stats.trim_mean(s, 0.25, axis=axis), confidence_level=0.95,
+                         n_resamples=resamples, method="percentile", rng=np.random.default_rng(seed))
+    return float(ci.confidence_interval.low), float(ci.confidence_interval.high)
+
+
+def improvement(x, y, lower_is_better: bool = False) -> float:
+    """Probability of improvement of X over Y: P(X > Y) + 0.5 P(X = Y) over all pairs of runs
+    (the Mann-Whitney U statistic over len(x) * len(y)); with ``lower_is_better``, P(X < Y) + 0.5 P(X = Y)."""
+    a, b = (y, x) if lower_is_better else (x, y)
+    return float(stats.mannwhitneyu(a, b, method="asymptotic").statistic / (len(x) * len(y)))
+
+
+def summarize(groups: dict, metric: str, window: int, resamples: int = 10_000, seed: int = 0) -> dict:
+    """The report from ``groups``: name -> list of (score, censored) sorted by run.
+
+    Per group: runs, scores, mean, iqm, ci and censored (0 unless first_flag); "improvement" holds
+    "X>Y" for every ordered pair of groups (for first_flag fewer steps is better)."""
+    out = {"metric": metric, "window": window, "groups": {}, "improvement": {}}
+    for name, runs in sorted(groups.items()):
+        scores = [s for s, _ in runs]
+        out["groups"][name] = {"runs": len(scores), "scores": scores, "mean": float(np.mean(scores)),
+                               "iqm": iqm(scores), "ci": list(iqm_ci(scores, resamples, seed)),
+                               "censored": sum(c for _, c in runs)}
+    for x in out["groups"]:
+        for y in out["groups"]:
+            if x != y:
+                out["improvement"][f"{x}>{y}"] = improvement(
+                    out["groups"][x]["scores"], out["groups"][y]["scores"], metric == "first_flag")
+    return out
+
+
+def _fmt(value: float, metric: str) -> str:
+    return f"{value:.3f}" if metric == "win_rate" else f"{value:.1f}" if metric == "max_x" else f"{value:,.0f}"
+
+
+def format_report(report: dict) -> str:
+    """The report as a title line, a Markdown table and a line "P(X > Y) = p" per ordered pair."""
+    metric, flag = report["metric"], report["metric"] == "first_flag"
+    title = (f"{metric}: agent steps to the first flag (censored: no flag, counted at the run's last step)"
+             if flag else f"{metric} over the last {report['window']} episodes")
+    lines = [f"{title}; episodes from the level start only", "",
+             "| group | runs | mean | IQM | 95 % CI |" + (" censored |" if flag else "") + " scores |",
+             "|---|---:|---:|---:|---|" + ("---:|" if flag else "") + "---|"]
+    for name, g in report["groups"].items():
+        f = lambda v: _fmt(v, metric)  # noqa: E731
+        lines.append(f"| {name} | {g['runs']} | {f(g['mean'])} | {f(g['iqm'])} | [{f(g['ci'][0])}, {f(g['ci'][1])}] |"
+                     + (f" {g['censored']} |" if flag else "") + f" {', '.join(map(f, g['scores']))} |")
+    lines.append("")
+    lines += [f"P({k.replace('>', ' > ', 1)}) = {p:.2f}" for k, p in report["improvement"].items()]
+    return "\n".join(lines)
+
+
+def run_curves(episodes: dict, window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(agent steps, reward as a trailing mean over ``window``, win % over the last ``window``),
+    one point per episode from the level start."""
+    start = from_start(episodes)
+    wins = (np.asarray(start["flag_get"], float) != 0).astype(float)
+    return (np.asarray(start["agent_steps"], float), trailing_mean(start["reward"], window),
+            100 * trailing_mean(wins, window))
+
+
+def band(curves: list, resamples: int = 10_000, seed: int = 0) -> tuple:
+    """(grid, [(mean, low, high)] per curve kind) for one group's ``curves`` (run_curves of each run):
+    each interpolated onto a common grid of agent steps up to the shortest run; the line is the mean
+    over runs, the band a 95 % percentile bootstrap over runs of that mean (scipy.stats.bootstrap
+    along the runs axis); low = high = mean for a group of one run."""
+    lo, hi = max(c[0][0] for c in curves), min(c[0][-1] for c in curves)
+    grid = np.linspace(lo, hi, GRID_POINTS) if lo < hi else np.array([hi])
+    out = []
+    for k in (1, 2):
+        y = np.stack([np.interp(grid, c[0], c[k]) for c in curves])
+        mean = y.mean(0)
+        if len(curves) < 2:
+            out.append((mean, mean, mean))
+            continue
+        ci = stats.bootstrap((y,), np.mean, axis=0, vectorized=True, confidence_level=0.95, n_resamples=resamples,
+                             method="percentile", rng=np.random.default_rng(seed), batch=1000)
+        out.append((mean, ci.confidence_interval.low, ci.confidence_interval.high))
+    return grid, out
+
+
+def plot_groups(curves: dict, out: Path, window: int, resamples: int = 10_000, seed: int = 0) -> None:
+    """Figure 1 with a confidence band per group (``curves``: name -> run_curves of each run) into ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
+    for name, runs in sorted(curves.items()):
+        grid, kinds = band(runs, resamples, seed)
+        for ax, (mean, low, high) in zip(axes, kinds):
+            (line,) = ax.plot(grid, mean, label=f"{name} ({len(runs)} run{'s' if len(runs) > 1 else ''})")
+            if len(runs) > 1:
+                ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.2)
+    axes[0].set(title=f"Reward, trailing mean over {window} episodes", xlabel="agent steps", ylabel="reward")
+    axes[1].set(title=f"Wins over the last {window} episodes", xlabel="agent steps", ylabel="win %")
+    fig.suptitle(f"Mean over runs, 95 % bootstrap band; window {window}; episodes from the level start only")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = Parser(prog="compare.py", description="IQM with bootstrap confidence intervals and probability "
+                    "of improvement over groups of runs (episodes from the level start only).")
+    parser.add_argument("dirs", nargs="+", metavar="DIR", help="run directories, or directories of them")
+    parser.add_argument("--group-by", default="variant", choices=GROUP_FIELDS, metavar="FIELD",
+                        help="a Config field or preset (default: variant)")
+    parser.add_argument("--metric", default="win_rate", choices=METRICS)
+    parser.add_argument("--window", type=int, default=100, help="last W episodes from the start (default 100)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--plot", metavar="FILE", help="Figure 1 with a bootstrap band per group (.png/.pdf/.svg)")
+    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
+    parser.add_argument("--resamples", type=int, default=10_000, help="bootstrap resamples (default 10000)")
+    args = parser.parse_args(argv)
+    if args.window < 1:
+        parser.error("--window must be >= 1")
+    if args.resamples < 1:
+        parser.error("--resamples must be >= 1")
+    if args.plot and Path(args.plot).suffix.lower() not in FORMATS:
+        parser.error(f"cannot write {args.plot}: valid formats are {', '.join(FORMATS)}")
+    try:
+        run_dirs = find_runs(args.dirs)
+    except ValueError as e:
+        parser.error(str(e))
+    groups, curves = {}, {}
+    for d in run_dirs:
+        try:
+            name, episodes = group_name(d, args.group_by), read_episodes(d)
+            score = run_score(episodes, args.metric, args.window)
+        except CheckpointError as e:
+            return _fail(str(e))
+        except (ValueError, OSError) as e:
+            return _fail(f"{d}: {e}")
+        groups.setdefault(name, []).append(score)
+        curves.setdefault(name, []).append(run_curves(episodes, args.window))
+    report = summarize(groups, args.metric, args.window, args.resamples, args.seed)
+    print(json.dumps(report) if args.json else format_report(report))
+    if args.plot:
+        plot_groups(curves, Path(args.plot), args.window, args.resamples, args.seed)
+    return 0

@@ -1,0 +1,208 @@
+"""bin/compare.py: scores from the level start only, IQM, bootstrap CI, probability of improvement."""
+
+import json
+
+import numpy as np
+import pytest
+
+from jax_mario import compare, rundir
+from jax_mario.config import Config
+
+
+def make_run(path, rows, variant="ddqn", seed=0, preset=None):
+    """A run dir with config.json and episodes.csv; rows: (agent_steps, reward, max_x, flag, restarted)."""
+    path.mkdir(parents=True)
+    rundir.write_config(path, Config(variant=variant, seed=seed, env="corridor"), preset=preset)
+    log = rundir.EpisodeLog(path)
+    for i, (steps, reward, max_x, flag, restarted) in enumerate(rows, 1):
+        row = dict.fromkeys(rundir.CSV_COLUMNS, 0)
+        row.update(episode=i, agent_steps=steps, reward=reward, max_x_pos=max_x, flag_get=flag, restarted=restarted)
+        log.write(row)
+    log.close()
+    return path
+
+
+def wins_run(path, flags, **kw):
+    """A run whose from-start episodes end every 100 agent steps with these flags."""
+    return make_run(path, [(100 * (i + 1), 10 * f, 100 + 3000 * f, f, 0) for i, f in enumerate(flags)], **kw)
+
+
+# (flag, max_x, restarted): the restarted rows win far into the level and must not count.
+MIXED = [(1, 100, 0), (0, 200, 0), (1, 3000, 1), (1, 300, 0), (0, 400, 0), (1, 3100, 1), (0, 500, 0)]
+
+
+def mixed_run(path, **kw):
+    return make_run(path, [(100 * i, 0, x, f, r) for i, (f, x, r) in enumerate(MIXED, 1)], **kw)
+
+
+def run_main(capsys, *argv):
+    code = compare.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_win_rate_and_max_x_over_last_window_from_start(tmp_path):
+    episodes = rundir.read_episodes(mixed_run(tmp_path / "r"))
+    # From the start: flags 1, 0, 1, 0, 0 and max_x 100..500; the last 3 are episodes 4, 5, 7.
+    assert compare.run_score(episodes, "win_rate", 3) == (pytest.approx(1 / 3), False)
+    assert compare.run_score(episodes, "max_x", 3) == (pytest.approx(400.0), False)
+    assert compare.run_score(episodes, "win_rate", 100) == (pytest.approx(0.4), False)
+    assert compare.run_score(episodes, "max_x", 100) == (pytest.approx(300.0), False)
+
+
+def test_json_has_exact_keys_and_scores(tmp_path, capsys):
+    code, out, _ = run_main(capsys, mixed_run(tmp_path / "r"), "--json", "--window", "3")
+    assert code == 0
+    report = json.loads(out)
+    assert set(report) == {"metric", "window", "groups", "improvement"}
+    assert (report["metric"], report["window"], report["improvement"]) == ("win_rate", 3, {})
+    group = report["groups"]["ddqn"]
+    assert set(group) == {"runs", "scores", "mean", "iqm", "ci", "censored"}
+    assert group["runs"] == 1 and group["censored"] == 0
+    assert group["scores"] == pytest.approx([1 / 3])
+    assert group["ci"] == [group["iqm"], group["iqm"]]  # one run: degenerate
+
+
+def test_run_without_from_start_episodes_is_an_error(tmp_path, capsys):
+    run = make_run(tmp_path / "only-restarts", [(100, 0, 3000, 1, 1), (200, 0, 3000, 1, 1)])
+    code, out, err = run_main(capsys, run)
+    assert code == 1 and out == ""
+    assert err.count("\n") == 1 and "only-restarts" in err and "level start" in err
+
+
+def test_iqm_of_symmetric_scores_and_ci():
+    report = compare.summarize({"a": [(float(s), False) for s in range(8)]}, "max_x", 100, resamples=2000)
+    g = report["groups"]["a"]
+    assert g["iqm"] == pytest.approx(3.5) and g["mean"] == pytest.approx(3.5)  # mean of 2, 3, 4, 5
+    lo, hi = g["ci"]
+    assert 0 <= lo <= g["iqm"] <= hi <= 7 and lo < hi
+
+
+def test_iqm_of_skewed_scores():
+    scores = [0, 0, 1, 2, 3, 10, 20, 100]
+    assert compare.iqm(scores) == pytest.approx(4.0)  # mean of 1, 2, 3, 10
+    lo, hi = compare.iqm_ci(scores, resamples=2000, seed=3)
+    assert 0 <= lo <= 4.0 <= hi <= 100
+    assert compare.iqm_ci(scores, resamples=2000, seed=3) == (lo, hi)
+
+
+def test_degenerate_ci_without_bootstrap():
+    assert compare.iqm_ci([0.25]) == (0.25, 0.25)
+    assert compare.iqm_ci([0.5, 0.5, 0.5]) == (0.5, 0.5)
+
+
+def test_same_seed_same_json(tmp_path, capsys):
+    for i, flags in enumerate([[1, 0, 0, 0], [1, 1, 0, 0], [1, 1, 1, 0], [0, 0, 0, 0]]):
+        wins_run(tmp_path / f"ddqn-seed{i}", flags, seed=i)
+    args = (tmp_path, "--json", "--resamples", "500", "--seed", "7")
+    first, second = run_main(capsys, *args)[1], run_main(capsys, *args)[1]
+    assert first == second
+    g = json.loads(first)["groups"]["ddqn"]
+    assert g["scores"] == [0.25, 0.5, 0.75, 0.0]  # sorted by run dir name
+    assert g["iqm"] == pytest.approx(0.375) and g["ci"][0] <= 0.375 <= g["ci"][1]
+
+
+@pytest.mark.parametrize("x, y, expected", [
+    ([1, 2, 3], [1, 2, 3], 0.5),
+    ([0.5, 0.6], [0.1, 0.2, 0.3], 1.0),
+    ([0.1, 0.2, 0.3], [0.5, 0.6], 0.0),
+    ([1, 3], [2, 2], 0.5),        # 1 < 2 twice, 3 > 2 twice
+    ([1, 3, 3], [2], 2 / 3),
+    ([1, 2], [2], 0.25),           # 1 < 2 counts 0, 2 = 2 a half: 0.5 / 2
+])
+def test_probability_of_improvement(x, y, expected):
+    assert compare.improvement(x, y) == pytest.approx(expected)
+
+
+def test_probability_of_improvement_lower_is_better():
+    assert compare.improvement([1, 3, 3], [2], lower_is_better=True) == pytest.approx(1 / 3)
+    assert compare.improvement([100], [200, 300], lower_is_better=True) == pytest.approx(1.0)
+
+
+def test_first_flag_censored_run(tmp_path, capsys):
+    exp = tmp_path / "exp"
+    make_run(exp / "ddqn-seed0", [(100, 0, 50, 0, 0), (300, 0, 3000, 1, 0), (500, 0, 3000, 1, 0)], seed=0)
+    make_run(exp / "ddqn-seed1", [(200, 0, 50, 0, 0), (400, 0, 60, 0, 0), (700, 0, 3000, 1, 0)], seed=1)
+    # No flag from the start, a restarted flag at 200: censored at its last row, 900 agent steps.
+    make_run(exp / "dqn-seed0", [(100, 0, 50, 0, 0), (200, 0, 3000, 1, 1), (900, 0, 70, 0, 0)], variant="dqn")
+    make_run(exp / "dqn-seed1", [(150, 0, 50, 0, 0), (600, 0, 3000, 1, 0)], variant="dqn", seed=1)
+    code, out, _ = run_main(capsys, exp, "--metric", "first_flag", "--json", "--resamples", "500")
+    assert code == 0
+    report = json.loads(out)
+    ddqn, dqn = report["groups"]["ddqn"], report["groups"]["dqn"]
+    assert ddqn["scores"] == [300, 700] and ddqn["censored"] == 0
+    assert dqn["scores"] == [900, 600] and dqn["censored"] == 1
+    # Fewer steps is better: ddqn's 300 beats both, 700 beats 900 only -> 3/4.
+    assert report["improvement"] == {"ddqn>dqn": pytest.approx(0.75), "dqn>ddqn": pytest.approx(0.25)}
+    code, out, _ = run_main(capsys, exp, "--metric", "first_flag", "--resamples", "500")
+    assert "censored |" in out and "| dqn | 2 | 750 | 750 | [600, 900] | 1 | 900, 600 |" in out
+
+
+def test_experiment_dir_grouped_by_variant_and_seed(tmp_path, capsys):
+    exp = tmp_path / "exp"
+    wins_run(exp / "ddqn-seed0", [1, 1, 1, 1], seed=0)
+    wins_run(exp / "ddqn-seed1", [1, 1, 0, 0], seed=1)
+    wins_run(exp / "dqn-seed0", [0, 0, 0, 0], variant="dqn", seed=0)
+    wins_run(exp / "dqn-seed1", [1, 0, 0, 0], variant="dqn", seed=1)
+    (exp / ".level-cache").mkdir()
+    (exp / "notes").mkdir()
+    code, out, _ = run_main(capsys, exp, "--resamples", "500")
+    assert code == 0
+    assert "win_rate over the last 100 episodes; episodes from the level start only" in out
+    assert "| ddqn | 2 | 0.750 |" in out and "| dqn | 2 | 0.125 |" in out
+    assert "P(ddqn > dqn) = 1.00" in out and "P(dqn > ddqn) = 0.00" in out
+    report = json.loads(run_main(capsys, exp, "--group-by", "seed", "--json", "--resamples", "500")[1])
+    assert report["groups"]["0"]["scores"] == [1.0, 0.0] and report["groups"]["1"]["scores"] == [0.5, 0.25]
+    assert report["improvement"] == {"0>1": 0.5, "1>0": 0.5}
+
+
+def test_group_by_preset_and_run_dirs_given_directly(tmp_path, capsys):
+    a = wins_run(tmp_path / "a", [1, 0], preset="fast")
+    b = wins_run(tmp_path / "b", [0, 0])
+    report = json.loads(run_main(capsys, a, b, a, "--group-by", "preset", "--metric", "max_x", "--json")[1])
+    assert {k: g["scores"] for k, g in report["groups"].items()} == {"None": [100.0], "fast": [1600.0]}
+
+
+def test_band_of_one_and_two_runs():
+    one = [(np.array([100.0, 200.0]), np.array([1.0, 3.0]), np.array([0.0, 50.0]))]
+    grid, [(mean, lo, hi), _] = compare.band(one, resamples=100)
+    assert grid[0] == 100 and grid[-1] == 200 and np.array_equal(mean, lo) and np.array_equal(mean, hi)
+    assert mean[-1] == pytest.approx(3.0)
+    two = one + [(np.array([100.0, 150.0, 300.0]), np.array([3.0, 5.0, 9.0]), np.array([0.0, 0.0, 100.0]))]
+    grid, [(mean, lo, hi), _] = compare.band(two, resamples=200)
+    assert grid[-1] == 200  # up to the shortest run
+    assert mean[0] == pytest.approx(2.0) and mean[-1] == pytest.approx((3.0 + 5.0 + 4 / 3) / 2)
+    assert np.all(lo <= mean + 1e-9) and np.all(mean <= hi + 1e-9)
+
+
+def test_plot_writes_png(tmp_path, capsys):
+    exp = tmp_path / "exp"
+    wins_run(exp / "ddqn-seed0", [0, 1, 1, 1], seed=0)
+    wins_run(exp / "ddqn-seed1", [0, 0, 1, 1], seed=1)
+    mixed_run(exp / "dqn-seed0", variant="dqn")
+    out = tmp_path / "fig.png"
+    assert run_main(capsys, exp, "--plot", out, "--window", "2", "--resamples", "200")[0] == 0
+    assert out.stat().st_size > 0 and out.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("argv", [
+    ["--group-by", "colour"], ["--window", "0"], ["--resamples", "0"], ["--metric", "reward"],
+    ["--plot", "out.txt"], ["MISSING"], ["EMPTY"],
+])
+def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, argv):
+    run = wins_run(tmp_path / "run", [1])
+    (tmp_path / "EMPTY").mkdir()
+    argv = [str(tmp_path / a) if a in ("MISSING", "EMPTY") else a for a in argv]
+    with pytest.raises(SystemExit) as e:
+        compare.main([str(run)] + argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.count("\n") == 1 and "error" in err
+    if "colour" in argv:
+        assert "variant" in err and "preset" in err
+
+
+def test_broken_config_exits_1_with_one_line(tmp_path, capsys):
+    run = wins_run(tmp_path / "run", [1])
+    (run / "config.json").write_text("{not json")
+    code, out, err = run_main(capsys, run)
+    assert code == 1 and err.count("\n") == 1 and "config.json" in err

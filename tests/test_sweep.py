@@ -1,0 +1,201 @@
+"""bin/sweep.py: a grid of runs on a local Ray (2 CPUs), fault tolerance, and the grid's bookkeeping."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from jax_mario import grid
+from jax_mario.cli import train_main
+from jax_mario.grid import SweepError
+from jax_mario.sweep import check_resources, main as sweep_main
+from runs import ROOT, rows, untimed
+
+FLAGS = ["--env", "corridor", "--buffer-size", "300", "--stall-steps", "8", "--train-every", "2",
+         "--target-every", "50", "--checkpoint-every", "100"]
+ENV = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """bin/train.py runs of the same settings as the sweeps' trials, trained once each."""
+    made = {}
+
+    def get(variant: str, seed: int, total: int) -> Path:
+        key = (variant, seed, total)
+        if key not in made:
+            d = tmp_path_factory.mktemp("ref") / f"{variant}-seed{seed}"
+            assert train_main([*FLAGS, "--variant", variant, "--seed", str(seed), "--total-steps", str(total),
+                               "--run-dir", str(d), "--no-progress"]) == 0
+            made[key] = d
+        return made[key]
+
+    return get
+
+
+def sweep_cmd(exp_dir, *flags) -> list[str]:
+    return [sys.executable, str(ROOT / "bin" / "sweep.py"), str(exp_dir), *FLAGS, "--report-every", "1", *flags]
+
+
+def wait_for(predicate, timeout=240.0, what="the condition"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def checkpointed(run_dir: Path) -> bool:
+    return (run_dir / "checkpoint" / "latest").exists()
+
+
+def gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def same_run(a: Path, b: Path) -> bool:
+    return (a / "params.msgpack").read_bytes() == (b / "params.msgpack").read_bytes() and \
+        untimed(rows(a)) == untimed(rows(b))
+
+
+def test_a_grid_gives_the_runs_train_py_gives(tmp_path, reference):
+    exp = tmp_path / "exp"
+    out = subprocess.run(sweep_cmd(exp, "--variants", "dqn", "ddqn", "--seeds", "0,1", "--total-steps", "200"),
+                         capture_output=True, text=True, env=ENV, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert "grid: 4 trials: 4 done" in out.stderr
+    record = json.loads((exp / "sweep.json").read_text())
+    assert record["variants"] == ["dqn", "ddqn"] and record["seeds"] == [0, 1]
+    for variant in ("dqn", "ddqn"):
+        for seed in (0, 1):
+            run = exp / f"{variant}-seed{seed}"
+            assert same_run(run, reference(variant, seed, 200)), run
+            assert grid.read_trial(run)["attempt"] == 1
+    # Nothing left to do: the same command skips every trial.
+    again = subprocess.run(sweep_cmd(exp, "--variants", "dqn", "ddqn", "--seeds", "0,1", "--total-steps", "200"),
+                           capture_output=True, text=True, env=ENV, timeout=600)
+    assert again.returncode == 0 and all(grid.read_trial(exp / f"{v}-seed{s}")["attempt"] == 1
+                                         for v in ("dqn", "ddqn") for s in (0, 1))
+
+
+def test_a_killed_worker_is_retried_from_its_checkpoint(tmp_path, reference):
+    exp, total = tmp_path / "exp", 800
+    run = exp / "ddqn-seed0"
+    proc = subprocess.Popen(sweep_cmd(exp, "--seeds", "0", "--total-steps", str(total)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    wait_for(lambda: checkpointed(run) and grid.read_trial(run).get("state") == "running", what="a checkpoint")
+    pid = grid.read_trial(run)["pid"]
+    os.kill(pid, signal.SIGKILL)
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    trial = grid.read_trial(run)
+    assert trial["attempt"] == 2 and trial["pid"] != pid and trial["state"] == "done"
+    assert "continue" in (run / "train.log").read_text().splitlines()[-2]  # the retry resumed
+    assert same_run(run, reference("ddqn", 0, total))
+
+
+def test_a_killed_driver_finishes_the_grid_when_run_again(tmp_path, reference):
+    exp = tmp_path / "exp"
+    first, second = exp / "dqn-seed0", exp / "ddqn-seed0"
+    cmd = sweep_cmd(exp, "--variants", "dqn", "ddqn", "--seeds", "0", "--total-steps", "600", "--max-concurrent", "1")
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    wait_for(lambda: grid.read_trial(first).get("state") == "done" and checkpointed(second)
+             and grid.read_trial(second).get("state") == "running", what="one trial done, one under way")
+    pid = grid.read_trial(second)["pid"]
+    proc.kill()
+    proc.communicate()
+    wait_for(lambda: gone(pid), timeout=60, what="the trial's worker to die with the driver's Ray")
+    done_before = (first / "params.msgpack").stat().st_mtime_ns
+    out = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert (first / "params.msgpack").stat().st_mtime_ns == done_before  # not rerun
+    assert grid.read_trial(first)["attempt"] == 1 and grid.read_trial(second)["attempt"] == 2
+    assert same_run(first, reference("dqn", 0, 600)) and same_run(second, reference("ddqn", 0, 600))
+
+
+# -- the grid's bookkeeping and bad input -------------------------------------------------------------
+
+def test_parse_seeds():
+    assert grid.parse_seeds("0-4") == [0, 1, 2, 3, 4]
+    assert grid.parse_seeds("0,2,5") == [0, 2, 5]
+    assert grid.parse_seeds("0-2,7") == [0, 1, 2, 7]
+    for bad in ("3-1", "-1", "a", "0,,1", "0-2,1"):
+        with pytest.raises(SweepError):
+            grid.parse_seeds(bad)
+
+
+def test_grid_configs_follow_the_preset_and_flags(tmp_path):
+    trials = grid.make_grid(tmp_path, ["dqn", "ddqn"], [3], {"lr": 1e-4, "n_step": 5}, "flag")
+    assert [t.name for t in trials] == ["dqn-seed3", "ddqn-seed3"]
+    c = trials[1].config
+    assert (c.variant, c.seed, c.lr, c.n_step, c.dueling, c.run_dir) == ("ddqn", 3, 1e-4, 5, True,
+                                                                        str(tmp_path / "ddqn-seed3"))
+
+
+def test_claim_refuses_another_grid_but_a_larger_budget(tmp_path):
+    grid.claim(tmp_path, grid.grid_record(["ddqn"], [0], {"total_steps": 100, "lr": 0.001}, None))
+    grid.claim(tmp_path, grid.grid_record(["ddqn"], [0], {"total_steps": 900, "lr": 0.001}, None))
+    assert json.loads((tmp_path / "sweep.json").read_text())["flags"]["total_steps"] == 900
+    with pytest.raises(SweepError, match="holds another sweep.*flags"):
+        grid.claim(tmp_path, grid.grid_record(["ddqn"], [0], {"total_steps": 900, "lr": 0.01}, None))
+    with pytest.raises(SweepError, match="seeds"):
+        grid.claim(tmp_path, grid.grid_record(["ddqn"], [0, 1], {"total_steps": 900, "lr": 0.001}, None))
+
+
+def test_status_new_continue_done(tmp_path, reference):
+    trial = grid.make_grid(tmp_path, ["ddqn"], [0], {"env": "corridor", "buffer_size": 300, "stall_steps": 8,
+                                                     "train_every": 2, "target_every": 50, "checkpoint_every": 100,
+                                                     "total_steps": 200}, None)[0]
+    assert grid.status(trial) == "new"
+    ref = reference("ddqn", 0, 200)
+    assert grid.status(trial.__class__(trial.name, trial.config.replace(run_dir=str(ref)), None)) == "done"
+    longer = trial.config.replace(run_dir=str(ref), total_steps=400)
+    assert grid.status(trial.__class__(trial.name, longer, None)) == "continue"
+    other = trial.config.replace(run_dir=str(ref), lr=0.1)
+    with pytest.raises(SweepError, match="another config.*lr"):
+        grid.status(trial.__class__(trial.name, other, None))
+
+
+def test_resources_the_cluster_lacks_fail_at_once():
+    nodes = [{"Alive": True, "Resources": {"CPU": 2.0}}, {"Alive": False, "Resources": {"CPU": 64.0, "GPU": 8.0}}]
+    check_resources(nodes, 2, 0)
+    with pytest.raises(SweepError, match="asks for 1 CPUs and 1 GPUs.*largest node.*2 CPUs and 0 GPUs"):
+        check_resources(nodes, 1, 1)
+    with pytest.raises(SweepError, match="3 CPUs"):
+        check_resources(nodes, 3, 0)
+
+
+@pytest.mark.parametrize("flags", [
+    ["--variants", "dqn", "sarsa"],
+    ["--seeds", "3-1"],
+    ["--seed", "1"],
+    ["--run-dir", "x"],
+    ["--lr", "-1"],
+    ["--preset", "nope"],
+    ["--max-concurrent", "0"],
+    ["--cpus-per-trial", "0"],
+])
+def test_bad_flags_exit_2(tmp_path, capsys, flags):
+    with pytest.raises(SystemExit) as e:
+        sweep_main([str(tmp_path / "exp"), *flags])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "error:" in err
+    assert not (tmp_path / "exp").exists()  # nothing written
+
+
+def test_a_gpu_this_machine_lacks_exits_2_at_once(tmp_path):
+    out = subprocess.run(sweep_cmd(tmp_path / "exp", "--gpus-per-trial", "1", "--total-steps", "10"),
+                         capture_output=True, text=True, env=ENV, timeout=120)
+    assert out.returncode == 2
+    assert "asks for 1 CPUs and 1 GPUs" in out.stderr.strip().splitlines()[-1]
