@@ -246,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
             if not as_json:
                 SHOW[name](results[name])
         if as_json:
-            print(json.dumps(results))
+            print(json.dumps({**results, "ratio": {name: r["ratio"] for name, r in results.items()}}))
         return 0
     if which == "learn":
         return _learn(args, parser, log, as_json)

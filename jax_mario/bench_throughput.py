@@ -128,6 +128,8 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_
         jax.block_until_ready(m)
 
     many()  # compile
+    # The headline: the largest share of an update that drawing a batch takes, of every layout measured.
+    result["ratio"] = max(v for k, v in result.items() if "share" in k and v is not None)
     result["k_separate_s"] = _time_per_call(lambda: [step(b) for b in singles], max(1, calls // k))
     result["k_scanned_s"] = _time_per_call(many, max(1, calls // k))
     result["scan_gain"] = result["k_separate_s"] / result["k_scanned_s"]
@@ -191,6 +193,7 @@ def bench_actors(n: int = 2, steps: int = 600, progress=print) -> dict:
         result[f"{kind}_ratio"] = result[f"{kind}_steps_per_s"] / result["one_env_steps_per_s"]
         progress(f"  {n} {kind}: {result[f'{kind}_steps_per_s']:.0f} agent steps/s")
     result["best"] = max(KINDS, key=lambda k: result[f"{k}_steps_per_s"])
+    result["ratio"] = result[f"{result['best']}_ratio"]  # the headline: the faster kind against one environment
     return result
 
 
@@ -276,6 +279,10 @@ def bench_train(n: int = 1, kind: str = "threads", train_every: int = 1, steps: 
     result["in_turn_steps_per_s"] = 1 / (1 / best["actors_steps_per_s"] + 1 / learner_steps_per_s)
     for loop in loops:
         result[f"{loop}_ratio"] = result[f"{loop}_steps_per_s"] / result["bound_steps_per_s"]
+    # The headline: the default loop against the bound; and against the honest ceiling of a CPU
+    # whose cores both parts share, acting and learning in turn.
+    result["ratio"] = result[f"{Config.loop}_ratio"]
+    result["in_turn_ratio"] = result[f"{Config.loop}_steps_per_s"] / result["in_turn_steps_per_s"]
     return result
 
 

@@ -28,7 +28,6 @@ from pathlib import Path
 import jax
 import numpy as np
 from tensorboardX import SummaryWriter
-from tqdm import tqdm
 
 from jax_mario import checkpoint, rundir
 from jax_mario.actors import ActorError, make_actors
@@ -40,6 +39,7 @@ from jax_mario.exploration import make_schedule, make_stepped_policy
 from jax_mario.learner import Batch, create_state, update, update_many
 from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.progress import METRICS, Episode, Progress, all_finite, episode_row, metric_rows
+from jax_mario.progressbar import ProgressBar
 from jax_mario.replay import ReplayBuffer
 from jax_mario.restarts import make_restarts
 
@@ -275,9 +275,7 @@ class Trainer:
         c, p = self.config, self.p
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         self._t0, self._wall0 = time.perf_counter(), p.wall
-        bar = tqdm(total=c.episodes, initial=p.episodes, unit="ep", disable=not self.progress_bar,
-                   dynamic_ncols=True, file=sys.stderr)
-        last_bar = (time.perf_counter(), p.steps, p.episodes)
+        bar = ProgressBar(c.total_steps, c.episodes, p, self.progress_bar)
         failure = None
         try:
             while self._budget_left() and self.stop_signal is None and not self._nonfinite:
@@ -290,14 +288,7 @@ class Trainer:
                     break
                 if p.steps // c.checkpoint_every > before // c.checkpoint_every:
                     self.save()
-                if p.episodes != last_bar[2]:
-                    t = time.perf_counter()
-                    bar.update(p.episodes - last_bar[2])
-                    bar.set_postfix(steps=p.steps, sps=f"{(p.steps - last_bar[1]) / (t - last_bar[0]):.0f}",
-                                    R100=f"{np.mean(p.recent_rewards or [np.nan]):.0f}",
-                                    win100=f"{100 * np.mean(p.recent_wins or [np.nan]):.0f}%",
-                                    eps=f"{epsilon_at(c, self.schedule, p):.3f}")
-                    last_bar = (t, p.steps, p.episodes)
+                bar.update(p, epsilon_at(c, self.schedule, p))
             if not self._nonfinite:
                 self.save()
             if self._nonfinite:
@@ -309,7 +300,7 @@ class Trainer:
                       f"python bin/train.py --resume {self.run_dir}", file=sys.stderr)
                 return 1
         finally:
-            bar.close()
+            bar.close(p)
             self.close()
             for s, handler in previous.items():
                 signal.signal(s, handler)

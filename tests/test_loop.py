@@ -143,6 +143,15 @@ def test_bench_train_reports_figures_against_its_bound(capsys):
     assert res["in_turn_steps_per_s"] == pytest.approx(1 / (1 / actors + 1 / (4 * learner)))
     for loop in ("overlapped", "sequential"):
         assert res[f"{loop}_ratio"] == pytest.approx(res[f"{loop}_steps_per_s"] / res["bound_steps_per_s"])
+    assert res["ratio"] == res["overlapped_ratio"]  # the headline: the default loop against the bound
+    assert res["in_turn_ratio"] == pytest.approx(res["overlapped_steps_per_s"] / res["in_turn_steps_per_s"])
+
+
+def test_bench_actors_and_learner_have_a_headline_ratio(capsys):
+    assert bench_main(["actors", "--num-envs", "2", "--steps", "20", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["ratio"] == max(res["threads_ratio"], res["processes_ratio"])
+    assert res["ratio"] == pytest.approx(res[f"{res['best']}_steps_per_s"] / res["one_env_steps_per_s"])
 
 
 def test_ctrl_c_with_process_actors_checkpoints_and_resumes(tmp_path):
@@ -194,3 +203,8 @@ def test_progress_reads_the_single_environment_layout_of_older_checkpoints():
     assert p.envs == [Episode(actions=[1, 3], reward=6.0, max_x=60, metrics=[[0.5, 1.0, 0.2]], wall=1.5)]
     assert (p.steps, p.updates, p.recent_rewards) == (7, 3, [4.0])
     assert Progress.from_dict(dataclasses.asdict(p)) == p
+    from jax_mario.bench_throughput import bench_learner
+
+    res = bench_learner(calls=2, k=2, progress=lambda m: None, big=0)  # no 1,000,000-transition buffer here
+    shares = [res[f"{kind}_{name}"] for kind in ("sample_share", "prioritized_share") for name in ("stacks", "frames")]
+    assert res["ratio"] == max(shares) and 0 < res["ratio"] < 1
