@@ -208,7 +208,8 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="bench.py", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="which", required=True, metavar="{env,actors,learner,train,all,learn}")
+    sub = parser.add_subparsers(dest="which", required=True,
+                                metavar="{env,actors,learner,train,all,learn,checkpoint}")
     p_env = sub.add_parser("env", help="emulator pipeline frames/s against the raw emulator")
     p_env.add_argument("--steps", type=int, default=1500, help="agent steps per round (default 1500)")
     p_env.add_argument("--rounds", type=int, default=3, help="alternating rounds (default 3)")
@@ -231,6 +232,12 @@ def main(argv: list[str] | None = None) -> int:
     p_learn = sub.add_parser("learn", help="train on 1-1 for one or more seeds, then each trained policy "
                              "against random; run again, it continues or skips the training done")
     _learn_flags(p_learn)
+    p_ckpt = sub.add_parser("checkpoint", help="an incremental checkpoint against a full rewrite of the state")
+    p_ckpt.add_argument("--buffer-size", type=int, default=1_000_000, help="transitions (default 1,000,000)")
+    p_ckpt.add_argument("--replay", choices=("frames", "stacks"), default="frames", help="layout (default frames)")
+    p_ckpt.add_argument("--new-steps", type=int, default=25_000, help="agent steps between the two (default 25,000)")
+    p_ckpt.add_argument("--dir", help="where to write them (default: a temporary directory)")
+    p_ckpt.add_argument("--json", action="store_true", help="print one JSON object")
     args = vars(parser.parse_args(argv))
     which, as_json = args.pop("which"), args.pop("json")
     log = (lambda msg: print(msg, file=sys.stderr)) if as_json else print
@@ -250,6 +257,18 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if which == "learn":
         return _learn(args, parser, log, as_json)
+    if which == "checkpoint":
+        if args["buffer_size"] < 1 or args["new_steps"] < 1:
+            parser.error("--buffer-size and --new-steps must be >= 1")
+        from jax_mario import bench_checkpoint as ckpt
+
+        try:
+            res = ckpt.bench_checkpoint(args["buffer_size"], args["replay"], args["new_steps"], args["dir"], log)
+        except MemoryError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 1
+        print(json.dumps(res)) if as_json else ckpt.print_checkpoint(res)
+        return 0
     if which == "env":
         if args["steps"] < 1 or args["rounds"] < 1:
             parser.error("--steps and --rounds must be >= 1")

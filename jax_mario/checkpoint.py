@@ -3,52 +3,35 @@
 ``params.msgpack`` holds the online params (``flax.serialization``): the export to load
 elsewhere with :func:`load_params`. A checkpoint is a directory ``checkpoint/step-N/``
 with the learner state (msgpack; with an overlapped loop also the params the actors
-act on, one update behind), the replay buffer's arrays (npy) and the loop's
-counters and RNG states (JSON); ``checkpoint/latest`` names the newest complete one.
-Every file is written to a temporary name, fsynced and renamed, and ``latest`` moves
-only once the new directory is complete, so a kill at any moment leaves the previous
-checkpoint loadable.
+act on, one update behind), the loop's counters and RNG states (progress.json) and a
+``manifest.json`` naming the chunks of the replay buffer's (and the loop's) arrays in
+``checkpoint/chunks/`` (see :mod:`jax_mario.chunkstore`): a chunk that did not change
+keeps its file, so a checkpoint writes about what was added since the last one.
+``checkpoint/latest`` names the newest complete checkpoint. Every file is written to a
+temporary name, fsynced and renamed; new chunks before the manifest, ``latest`` only once
+the new directory is complete, and chunks no manifest names are deleted only after that,
+so a kill at any moment leaves the previous checkpoint loadable.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
-import os
 import shutil
+import weakref
 from pathlib import Path
 
 import jax
 import numpy as np
 from flax import serialization, traverse_util
 
+from jax_mario import chunkstore
+from jax_mario.chunkstore import CheckpointError, atomic_write  # noqa: F401 (defined there, used elsewhere too)
 from jax_mario.networks import head_of, init_params
 
-FORMAT = 1
-
-
-class CheckpointError(Exception):
-    """A params file or checkpoint that is missing, truncated or does not match."""
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file, fsync, rename."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
+FORMAT = 2  # 1: the arrays as npy files in the step directory, still read
+CHUNKS = "chunks"  # checkpoint/chunks/: every checkpoint's array chunks, shared between them
 
 
 def _read(path: Path) -> bytes:
@@ -150,42 +133,92 @@ def load_params(path: Path, num_actions: int | None = None, dueling: bool | None
 # -- training-state checkpoints ------------------------------------------------------------
 
 
+@dataclasses.dataclass
+class _Saved:
+    """What a checkpoint root's ``latest`` held when this process last wrote or read it."""
+
+    name: str  # the step directory
+    manifest: dict
+    replay: weakref.ref  # the buffer it was the state of
+    mark: tuple | None  # that buffer's write mark then
+
+
+_SAVED: dict[tuple[str, int], _Saved] = {}  # per (checkpoint root, id of the buffer): the next save's hint
+
+
+def _remember(root: Path, replay, saved: _Saved) -> None:
+    """Keep ``saved`` as the hint of ``replay``'s next save under ``root``; drop those of dead buffers."""
+    for key in [k for k, v in _SAVED.items() if v.replay() is None]:  # buffers gone since
+        del _SAVED[key]
+    _SAVED[(str(root.resolve()), id(replay))] = saved
+
+
+def forget(run_dir: Path) -> None:
+    """Drop what this process remembers of ``run_dir``'s last checkpoint: the next save hashes every chunk."""
+    root = str((Path(run_dir) / "checkpoint").resolve())
+    for key in [k for k in _SAVED if k[0] == root]:
+        del _SAVED[key]
+
+
+def _hints(root: Path, replay) -> tuple[dict, dict]:
+    """(previous manifest entries, rows changed since) per array: the chunks a save need not hash.
+
+    Only when ``latest`` still names the checkpoint this process last saved (or loaded) of this
+    very buffer, and the buffer can tell which rows it wrote since; otherwise none: hash all.
+    """
+    saved = _SAVED.get((str(root.resolve()), id(replay)))
+    if (saved is None or saved.mark is None or saved.replay() is not replay
+            or chunkstore.latest_name(root) != saved.name):
+        return {}, {}
+    rows = replay.rows_written_since(saved.mark)
+    if rows is None:
+        return {}, {}
+    return saved.manifest["arrays"], {f"replay_{key}": value for key, value in rows.items()}
+
+
+def _plan(chunks: Path, named: dict, previous: dict, changed: dict) -> tuple[dict, list]:
+    """The manifest of ``named`` arrays and the chunk files not yet on disk."""
+    manifest, writes = {"format": FORMAT, "arrays": {}}, []
+    for stem, array in named.items():
+        entry, todo = chunkstore.plan_array(chunks, stem, array, previous.get(stem), changed.get(stem))
+        manifest["arrays"][stem] = entry
+        writes.extend(todo)
+    return manifest, writes
+
+
 def save_checkpoint(run_dir: Path, step: int, learner, replay, progress: dict, arrays: dict,
                     acting_params=None) -> Path:
     """Write a complete checkpoint for ``step``, point ``checkpoint/latest`` at it, drop older ones.
 
     ``progress`` is JSON-able loop state; ``arrays`` are further numpy arrays to keep;
     ``acting_params``, when given, the params actors act on if they differ from the learner's.
+    Chunks already on disk are not written again, and those the buffer did not write since
+    the last checkpoint of this process not even hashed. Raises CheckpointError (the previous
+    checkpoint kept, this one's partial files removed) when a write fails, e.g. a full disk.
     """
     root = Path(run_dir) / "checkpoint"
-    root.mkdir(parents=True, exist_ok=True)
+    chunks = root / CHUNKS
     name = f"step-{step:010d}"
-    tmp = root / (name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    atomic_write(tmp / "learner.msgpack", serialization.to_bytes(learner))
-    if acting_params is not None:
-        atomic_write(tmp / "acting.msgpack", serialization.to_bytes(acting_params))
+    mark = replay.write_mark() if hasattr(replay, "write_mark") else None
     replay_arrays, replay_meta = replay.state()
     named = {f"replay_{key}": value for key, value in replay_arrays.items()}
     named.update({f"array_{key}": value for key, value in arrays.items()})
-    for stem, array in named.items():
-        with open(tmp / f"{stem}.npy", "wb") as f:
-            np.save(f, array, allow_pickle=False)
-            f.flush()
-            os.fsync(f.fileno())
+    manifest, writes = _plan(chunks, named, *(_hints(root, replay) if mark is not None else ({}, {})))
     replay_meta["arrays"] = sorted(replay_arrays)
     meta = {"format": FORMAT, "step": step, "replay": replay_meta, "progress": progress, "arrays": sorted(arrays)}
-    atomic_write(tmp / "progress.json", json.dumps(meta).encode())
-    final = root / name
-    shutil.rmtree(final, ignore_errors=True)
-    os.replace(tmp, final)
-    _fsync_dir(root)
-    atomic_write(root / "latest", name.encode())
+    small = {"learner.msgpack": serialization.to_bytes(learner)}
+    if acting_params is not None:
+        small["acting.msgpack"] = serialization.to_bytes(acting_params)
+    small["progress.json"] = json.dumps(meta).encode()
+    small["manifest.json"] = json.dumps(manifest).encode()  # last: a step dir with it is complete
+    chunkstore.commit(root, name, chunks, writes, small)
     for old in root.glob("step-*"):
         if old.name != name:
             shutil.rmtree(old, ignore_errors=True)
-    return final
+    # Only now that latest names the new checkpoint may the chunks no manifest names go.
+    chunkstore.collect_garbage(chunks, chunkstore.referenced(manifest))
+    _remember(root, replay, _Saved(name, manifest, weakref.ref(replay), mark))
+    return root / name
 
 
 def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
@@ -193,21 +226,25 @@ def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
 
     Returns ``{"learner": LearnerState, "acting": params or None, "progress": dict, "step": int,
     "arrays": dict}``; ``acting`` is None when the checkpoint has none (a sequential loop). Raises
-    CheckpointError naming the file when anything is missing, truncated or mismatched.
+    CheckpointError naming the file when anything is missing, truncated or mismatched. Reads
+    format 2 (arrays in checkpoint/chunks, every chunk's digest checked) and format 1 (npy files
+    in the step directory).
     """
     root = Path(run_dir) / "checkpoint"
     latest = root / "latest"
     if not latest.exists():
         raise CheckpointError(f"{latest}: no checkpoint found in {run_dir}")
     folder = root / _read(latest).decode().strip()
+    if not folder.exists() and folder.with_name(folder.name + ".old").exists():
+        folder = folder.with_name(folder.name + ".old")  # killed while saving the same step again
     meta_path = folder / "progress.json"
     try:
         meta = json.loads(_read(meta_path))
         step, progress, rmeta = meta["step"], meta["progress"], meta["replay"]
     except (ValueError, KeyError, TypeError):
         raise CheckpointError(f"{meta_path}: not a checkpoint's progress file, or truncated") from None
-    if meta.get("format") != FORMAT:
-        raise CheckpointError(f"{meta_path}: checkpoint format {meta.get('format')}, this code reads {FORMAT}")
+    if meta.get("format") not in (1, FORMAT):
+        raise CheckpointError(f"{meta_path}: checkpoint format {meta.get('format')}, this code reads 1 and {FORMAT}")
 
     learner_path = folder / "learner.msgpack"
     restored = _restore_msgpack(learner_path)
@@ -220,13 +257,38 @@ def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
         check_like(acting_path, learner.params, restored, "the acting params of this config")
         acting = serialization.from_state_dict(learner.params, restored)
 
-    replay_arrays = {key: _load_npy(folder / f"replay_{key}.npy") for key in rmeta.get("arrays", [])}
+    if meta["format"] == 1:
+        load = lambda stem: _load_npy(folder / f"{stem}.npy")  # noqa: E731
+        manifest = None
+    else:
+        load, manifest = _chunk_loader(folder, root / CHUNKS)
+    replay_arrays = {key: load(f"replay_{key}") for key in rmeta.get("arrays", [])}
     try:
         replay.load_state(replay_arrays, rmeta)
     except (ValueError, KeyError) as e:
         raise CheckpointError(f"{folder}: the replay buffer does not match: {e}") from None
-    arrays = {key: _load_npy(folder / f"array_{key}.npy") for key in meta.get("arrays", [])}
+    arrays = {key: load(f"array_{key}") for key in meta.get("arrays", [])}
+    if manifest is not None:  # the buffer now holds exactly what the manifest describes: the next save's hint
+        mark = replay.write_mark() if hasattr(replay, "write_mark") else None
+        _remember(root, replay, _Saved(folder.name, manifest, weakref.ref(replay), mark))
     return {"learner": learner, "acting": acting, "progress": progress, "step": step, "arrays": arrays}
+
+
+def _chunk_loader(folder: Path, chunks: Path):
+    """(a function reading one array of the checkpoint by name, the manifest) of a format-2 step directory."""
+    path = folder / "manifest.json"
+    try:
+        manifest = json.loads(_read(path))
+        entries = manifest["arrays"]
+    except (ValueError, KeyError, TypeError):
+        raise CheckpointError(f"{path}: not a checkpoint's manifest, or truncated") from None
+
+    def load(stem: str) -> np.ndarray:
+        if stem not in entries:
+            raise CheckpointError(f"{path}: names no array {stem}")
+        return chunkstore.read_array(chunks, stem, entries[stem])
+
+    return load, manifest
 
 
 def _load_npy(path: Path) -> np.ndarray:

@@ -24,7 +24,7 @@ from collections import deque
 import numpy as np
 
 from jax_mario.learner import Batch
-from jax_mario.replay import Ring, _copy_in, check_memory
+from jax_mario.replay import Ring, _copy_in, check_memory, ring_rows
 
 INDEX_ARRAYS = ("obs_frame", "next_frame")
 
@@ -42,6 +42,8 @@ def frame_transition_bytes(obs_shape: tuple[int, ...]) -> float:
 
 class FrameReplayBuffer(Ring):
     """Replay that stores every frame once; same interface and batches as ReplayBuffer."""
+
+    RING_ARRAYS = INDEX_ARRAYS
 
     def __init__(self, capacity: int, obs_shape: tuple[int, ...], seed: int, n_step: int = 1,
                  gamma: float = 0.9):
@@ -69,6 +71,17 @@ class FrameReplayBuffer(Ring):
         self.prev[k % self.frames_capacity] = k if prev is None else prev
         self.written += 1
         return k
+
+    def write_mark(self) -> tuple:
+        return (*super().write_mark(), self.written)
+
+    def rows_written_since(self, mark: tuple) -> dict[str, list[tuple[int, int]]] | None:
+        """As :meth:`Ring.rows_written_since`, the frame ring's ``frames`` and ``prev`` too."""
+        rows = super().rows_written_since(mark)
+        if rows is not None:
+            frame_rows = ring_rows(mark[3] % self.frames_capacity, self.written - mark[3], self.frames_capacity)
+            rows.update(frames=frame_rows, prev=frame_rows)
+        return rows
 
     def begin_episode(self, obs, stream: int = 0) -> None:
         """An episode's first stack: after a reset, copies of one frame, stored once; after a

@@ -42,6 +42,14 @@ def transition_bytes(obs_shape: tuple[int, ...]) -> int:
     return 2 * int(np.prod(obs_shape)) + 4 * 4
 
 
+def ring_rows(start: int, count: int, capacity: int) -> list[tuple[int, int]]:
+    """The [start, stop) row ranges that ``count`` consecutive writes from ``start`` touch in a ring."""
+    if count >= capacity:
+        return [(0, capacity)]
+    end = start + count
+    return [(start, min(end, capacity))] + ([(0, end - capacity)] if end > capacity else [])
+
+
 def check_memory(need: int, what: str) -> None:
     """Fail before allocating, rather than swap, when the machine cannot hold ``need`` bytes."""
     free = available_memory()
@@ -89,6 +97,8 @@ class Ring:
 
     #: names of the per-transition arrays, in the order of ``add``'s arguments after the states
     SCALARS = (("action", np.int32), ("reward", np.float32), ("done", np.float32), ("horizon", np.int32))
+    #: the other arrays indexed by ring position (a subclass's states)
+    RING_ARRAYS: tuple[str, ...] = ()
 
     def __init__(self, capacity: int, obs_shape: tuple[int, ...], seed: int, n_step: int, gamma: float):
         if capacity < 1:
@@ -98,6 +108,7 @@ class Ring:
             setattr(self, name, np.zeros(capacity, dtype))
         self.index = 0  # where the next transition goes
         self.size = 0  # how many are stored
+        self.added, self.epoch = 0, object()  # stores so far, and a token new with every load: see write_mark
         self.rng = np.random.default_rng(seed)
         if n_step < 1:
             raise ValueError(f"invalid n-step {n_step}: must be >= 1")
@@ -118,7 +129,24 @@ class Ring:
         i = self.index
         self.index = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
+        self.added += 1
         return i
+
+    def write_mark(self) -> tuple:
+        """Where the writes stand now, for :meth:`rows_written_since` (checkpoints that rewrite
+        only what changed keep the mark of the state they saved)."""
+        return (self.epoch, self.added, self.index)
+
+    def rows_written_since(self, mark: tuple) -> dict[str, list[tuple[int, int]]] | None:
+        """Per array of :meth:`state` indexed by ring position, the [start, stop) rows that can
+        have changed since ``mark``; arrays not named may all have. None when anything may have
+        (the buffer was loaded since, or the mark is another buffer's). Counts only writes
+        through ``add``/``record``: code writing the arrays directly must not rely on it."""
+        epoch, added, index = mark[:3]
+        if epoch is not self.epoch:
+            return None
+        rows = ring_rows(index, self.added - added, self.capacity)
+        return {name: rows for name in (*self.RING_ARRAYS, *(s for s, _ in self.SCALARS))}
 
     def _put_scalars(self, i: int, action, reward, done, horizon) -> None:
         self.action[i], self.reward[i], self.done[i], self.horizon[i] = action, reward, done, horizon
@@ -167,6 +195,7 @@ class Ring:
             _copy_in(self, name, arrays, n)
         self.size, self.index = n, meta["index"]
         self.rng.bit_generator.state = meta["rng"]
+        self.epoch = object()  # every row may differ from what a mark saw
 
 
 def _copy_in(buffer, name: str, arrays: dict, n: int) -> None:
@@ -180,6 +209,8 @@ def _copy_in(buffer, name: str, arrays: dict, n: int) -> None:
 
 class ReplayBuffer(Ring):
     """The paper's buffer: state and next state stored whole, as uint8 stacks."""
+
+    RING_ARRAYS = ("obs", "next_obs")
 
     def __init__(self, capacity: int, obs_shape: tuple[int, ...], seed: int, n_step: int = 1,
                  gamma: float = 0.9):

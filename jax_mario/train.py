@@ -169,7 +169,11 @@ class Trainer:
         acting = self.acting if self.config.loop == "overlapped" else None
         checkpoint.save_checkpoint(self.run_dir, self.p.steps, self.learner, self.replay,
                                    dataclasses.asdict(self.p), {"obs": self.obs}, acting)
-        checkpoint.save_params(self.run_dir / "params.msgpack", self.learner.params)
+        try:
+            checkpoint.save_params(self.run_dir / "params.msgpack", self.learner.params)
+        except OSError as e:
+            raise checkpoint.CheckpointError(f"{self.run_dir / 'params.msgpack'}: cannot write ({e.strerror}); "
+                                             "the checkpoint is complete") from None
 
     def _wall(self) -> float:
         return self._wall0 + time.perf_counter() - self._t0
@@ -262,7 +266,10 @@ class Trainer:
     def close(self) -> None:
         """Close the episode log, TensorBoard writer and environments (:meth:`run` does, when it ends)."""
         self.log.close()
-        self.tb.close()
+        try:
+            self.tb.close()
+        except OSError:  # a full disk: the events are lost, the checkpoint and episodes.csv are what count
+            pass
         self.actors.close()
 
     def _on_signal(self, signum, frame) -> None:
@@ -299,6 +306,10 @@ class Trainer:
                 print(f"error: {failure} at agent step {p.steps}; stopped with a checkpoint. Resume with: "
                       f"python bin/train.py --resume {self.run_dir}", file=sys.stderr)
                 return 1
+        except checkpoint.CheckpointError as e:  # a full disk: one line, the previous checkpoint kept
+            print(f"error: {e}. Free space, then resume with: python bin/train.py --resume {self.run_dir}",
+                  file=sys.stderr)
+            return 1
         finally:
             bar.close(p)
             self.close()

@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from jax_mario.chunkstore import read_array
 from jax_mario.cli import train_main
 from jax_mario.config import Config
 from jax_mario.frame_replay import FrameReplayBuffer
@@ -323,7 +324,9 @@ def test_prioritized_resume_equals_one_go(tmp_path, replay, k):
     assert (one / "params.msgpack").read_bytes() == (split / "params.msgpack").read_bytes()
     # The priorities did move away from the initial 1.
     latest = (split / "checkpoint" / "latest").read_text()
-    leaves = np.load(split / "checkpoint" / latest / "replay_priority_leaves.npy")
+    manifest = json.loads((split / "checkpoint" / latest / "manifest.json").read_text())
+    entry = manifest["arrays"]["replay_priority_leaves"]
+    leaves = read_array(split / "checkpoint" / "chunks", "replay_priority_leaves", entry)
     assert (leaves[:240] > 0).all() and len(np.unique(leaves[:240])) > 50
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from jax_mario import grid
+from jax_mario.bench_runs import LearnError, checkpoint_meta
 from jax_mario.cli import train_main
 from jax_mario.grid import SweepError
 from jax_mario.sweep import check_resources, main as sweep_main
@@ -19,6 +20,7 @@ from runs import ROOT, rows, untimed
 FLAGS = ["--env", "corridor", "--buffer-size", "300", "--stall-steps", "8", "--train-every", "2",
          "--target-every", "50", "--checkpoint-every", "100"]
 ENV = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+TOTAL = 300  # agent steps of every trial: three checkpoints, so a kill can fall between two
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +54,12 @@ def wait_for(predicate, timeout=240.0, what="the condition"):
 
 
 def checkpointed(run_dir: Path) -> bool:
-    return (run_dir / "checkpoint" / "latest").exists()
+    """A checkpoint with steps still to go: a kill now leaves the trial unfinished."""
+    try:
+        meta = checkpoint_meta(run_dir)
+    except LearnError:  # caught between writes
+        return False
+    return meta is not None and meta["step"] <= TOTAL - 200
 
 
 def gone(pid: int) -> bool:
@@ -63,33 +70,56 @@ def gone(pid: int) -> bool:
     return False
 
 
+def trials_named(exp: Path, names: list[str]) -> list:
+    flags = {"env": "corridor", "buffer_size": 300, "stall_steps": 8, "train_every": 2, "target_every": 50,
+             "checkpoint_every": 100, "total_steps": TOTAL}
+    return [t for t in grid.make_grid(exp, ["dqn", "ddqn"], [0, 1], flags, None) if t.name in names]
+
+
 def same_run(a: Path, b: Path) -> bool:
     return (a / "params.msgpack").read_bytes() == (b / "params.msgpack").read_bytes() and \
         untimed(rows(a)) == untimed(rows(b))
 
 
-def test_a_grid_gives_the_runs_train_py_gives(tmp_path, reference):
+def test_a_grid_killed_and_run_again_gives_the_runs_train_py_gives(tmp_path, reference):
+    """2 variants x 2 seeds; the driver is killed with one trial done and one under way; the
+    same command again finishes the grid without rerunning the finished trial, and every run
+    is bit-identical to a bin/train.py run of its settings."""
     exp = tmp_path / "exp"
-    out = subprocess.run(sweep_cmd(exp, "--variants", "dqn", "ddqn", "--seeds", "0,1", "--total-steps", "200"),
-                         capture_output=True, text=True, env=ENV, timeout=600)
+    cmd = sweep_cmd(exp, "--variants", "dqn", "ddqn", "--seeds", "0,1", "--total-steps", str(TOTAL))
+    names = [f"{v}-seed{s}" for v in ("dqn", "ddqn") for s in (0, 1)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+
+    def one_done_one_under_way():
+        states = {n: grid.read_trial(exp / n).get("state") for n in names}
+        return "done" in states.values() and any(
+            s == "running" and checkpointed(exp / n) for n, s in states.items())
+
+    wait_for(one_done_one_under_way, what="one trial done, one under way")
+    done = [n for n in names if grid.read_trial(exp / n).get("state") == "done"]
+    under_way = [n for n in names if grid.read_trial(exp / n).get("state") == "running" and checkpointed(exp / n)]
+    pids = [grid.read_trial(exp / n)["pid"] for n in under_way]
+    proc.kill()
+    proc.communicate()
+    wait_for(lambda: all(gone(pid) for pid in pids), timeout=60, what="the workers to die with the driver's Ray")
+    assert under_way and all(grid.status(t) == "continue" for t in trials_named(exp, under_way))
+    mtimes = {n: (exp / n / "params.msgpack").stat().st_mtime_ns for n in done}
+    out = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=600)
     assert out.returncode == 0, out.stderr
     assert "grid: 4 trials: 4 done" in out.stderr
     record = json.loads((exp / "sweep.json").read_text())
     assert record["variants"] == ["dqn", "ddqn"] and record["seeds"] == [0, 1]
-    for variant in ("dqn", "ddqn"):
-        for seed in (0, 1):
-            run = exp / f"{variant}-seed{seed}"
-            assert same_run(run, reference(variant, seed, 200)), run
-            assert grid.read_trial(run)["attempt"] == 1
-    # Nothing left to do: the same command skips every trial.
-    again = subprocess.run(sweep_cmd(exp, "--variants", "dqn", "ddqn", "--seeds", "0,1", "--total-steps", "200"),
-                           capture_output=True, text=True, env=ENV, timeout=600)
-    assert again.returncode == 0 and all(grid.read_trial(exp / f"{v}-seed{s}")["attempt"] == 1
-                                         for v in ("dqn", "ddqn") for s in (0, 1))
+    for n in done:  # not rerun
+        assert (exp / n / "params.msgpack").stat().st_mtime_ns == mtimes[n] and grid.read_trial(exp / n)["attempt"] == 1
+    for n in under_way:
+        assert grid.read_trial(exp / n)["attempt"] == 2
+    for n in names:
+        variant, seed = n.rsplit("-seed", 1)
+        assert same_run(exp / n, reference(variant, int(seed), TOTAL)), n
 
 
 def test_a_killed_worker_is_retried_from_its_checkpoint(tmp_path, reference):
-    exp, total = tmp_path / "exp", 800
+    exp, total = tmp_path / "exp", TOTAL
     run = exp / "ddqn-seed0"
     proc = subprocess.Popen(sweep_cmd(exp, "--seeds", "0", "--total-steps", str(total)),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
@@ -102,25 +132,6 @@ def test_a_killed_worker_is_retried_from_its_checkpoint(tmp_path, reference):
     assert trial["attempt"] == 2 and trial["pid"] != pid and trial["state"] == "done"
     assert "continue" in (run / "train.log").read_text().splitlines()[-2]  # the retry resumed
     assert same_run(run, reference("ddqn", 0, total))
-
-
-def test_a_killed_driver_finishes_the_grid_when_run_again(tmp_path, reference):
-    exp = tmp_path / "exp"
-    first, second = exp / "dqn-seed0", exp / "ddqn-seed0"
-    cmd = sweep_cmd(exp, "--variants", "dqn", "ddqn", "--seeds", "0", "--total-steps", "600", "--max-concurrent", "1")
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    wait_for(lambda: grid.read_trial(first).get("state") == "done" and checkpointed(second)
-             and grid.read_trial(second).get("state") == "running", what="one trial done, one under way")
-    pid = grid.read_trial(second)["pid"]
-    proc.kill()
-    proc.communicate()
-    wait_for(lambda: gone(pid), timeout=60, what="the trial's worker to die with the driver's Ray")
-    done_before = (first / "params.msgpack").stat().st_mtime_ns
-    out = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=600)
-    assert out.returncode == 0, out.stderr
-    assert (first / "params.msgpack").stat().st_mtime_ns == done_before  # not rerun
-    assert grid.read_trial(first)["attempt"] == 1 and grid.read_trial(second)["attempt"] == 2
-    assert same_run(first, reference("dqn", 0, 600)) and same_run(second, reference("ddqn", 0, 600))
 
 
 # -- the grid's bookkeeping and bad input -------------------------------------------------------------
@@ -157,7 +168,7 @@ def test_status_new_continue_done(tmp_path, reference):
                                                      "train_every": 2, "target_every": 50, "checkpoint_every": 100,
                                                      "total_steps": 200}, None)[0]
     assert grid.status(trial) == "new"
-    ref = reference("ddqn", 0, 200)
+    ref = reference("ddqn", 0, TOTAL)
     assert grid.status(trial.__class__(trial.name, trial.config.replace(run_dir=str(ref)), None)) == "done"
     longer = trial.config.replace(run_dir=str(ref), total_steps=400)
     assert grid.status(trial.__class__(trial.name, longer, None)) == "continue"

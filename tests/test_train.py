@@ -128,7 +128,7 @@ def snapshot(d):
     ("garbage", "learner.msgpack: not a msgpack file, or truncated"),
     ("actions", r"Dense_1/kernel has shape \(512, 5\), but .* needs \(512, 7\) \(another action count"),
     ("latest", "no checkpoint found"),
-    ("replay", "replay_obs.npy: not an npy file, or truncated"),
+    ("replay", r"checkpoint/chunks/replay_obs-000000-[0-9a-f]{32}\.npy: truncated or damaged: 1000 bytes"),
 ])
 def test_bad_checkpoints_are_refused_and_nothing_is_overwritten(runs, tmp_path, capsys, damage, message):
     d = tmp_path / "run"
@@ -146,7 +146,9 @@ def test_bad_checkpoints_are_refused_and_nothing_is_overwritten(runs, tmp_path, 
     elif damage == "latest":
         (d / "checkpoint" / "latest").unlink()
     elif damage == "replay":
-        (folder / "replay_obs.npy").write_bytes((folder / "replay_obs.npy").read_bytes()[:1000])
+        chunk = d / "checkpoint" / "chunks" / json.loads((folder / "manifest.json").read_text())[
+            "arrays"]["replay_obs"]["chunks"][0]["file"]
+        chunk.write_bytes(chunk.read_bytes()[:1000])
     before = snapshot(d)
     assert train_main(["--resume", str(d), "--total-steps", "400", "--no-progress"]) == 1
     err = capsys.readouterr().err.strip().splitlines()[-1]
@@ -220,3 +222,27 @@ def test_plot_writes_figure_1(runs, tmp_path):
 def test_trailing_mean():
     np.testing.assert_allclose(trailing_mean([2, 4, 6, 8], 2), [2, 3, 5, 7])
     np.testing.assert_allclose(trailing_mean([1, 0, 0, 1], 10), [1, 0.5, 1 / 3, 0.5])
+
+
+def test_a_full_disk_stops_with_one_line_and_a_later_resume_works(tmp_path):
+    """A file-size limit in the child (RLIMIT_FSIZE; Python ignores SIGXFSZ, so writes fail with
+    EFBIG) stands in for a full disk: the checkpoint fails, the previous one stays."""
+    flags = ["--env", "corridor", "--buffer-size", "300", "--stall-steps", "8", "--checkpoint-every", "100",
+             "--no-progress", "--seed", "1"]
+    d, ref = tmp_path / "run", tmp_path / "ref"
+    assert train_main([*flags, "--run-dir", str(d), "--total-steps", "100"]) == 0
+    limited = ("import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20)); "
+               "from jax_mario.cli import train_main; sys.exit(train_main(sys.argv[1:]))")
+    out = subprocess.run([sys.executable, "-c", limited, "--resume", str(d), "--total-steps", "300", "--no-progress"],
+                         capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert out.returncode == 1, out.stderr[-2000:]
+    errors = [line for line in out.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and "Traceback" not in out.stderr, out.stderr[-2000:]
+    assert "cannot write" in errors[0] and "needed" in errors[0] and "--resume" in errors[0]
+    assert not list((d / "checkpoint").glob("*.tmp")) and not list((d / "checkpoint" / "chunks").glob("*.tmp"))
+    assert (d / "checkpoint" / "latest").read_text().strip() == "step-0000000100"
+    # Space again: the resume goes on from step 100 and ends as a run that never stopped.
+    assert train_main(["--resume", str(d), "--total-steps", "300", "--no-progress"]) == 0
+    assert train_main([*flags, "--run-dir", str(ref), "--total-steps", "300"]) == 0
+    assert (d / "params.msgpack").read_bytes() == (ref / "params.msgpack").read_bytes()
+    assert untimed(rows(d)) == untimed(rows(ref))
