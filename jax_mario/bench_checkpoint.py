@@ -91,7 +91,7 @@ def bench_checkpoint(buffer_size: int = 1_000_000, replay: str = "frames", new_s
         progress(f"  incremental: {inc_s:.2f} s, {inc_bytes / 1e6:,.1f} MB")
         full_s, full_bytes = _timed_save(full, new_steps, learner, buf)
         progress(f"  full rewrite: {full_s:.2f} s, {full_bytes / 1e6:,.0f} MB")
-        forget(inc)  # no hint: every chunk hashed, none written again
+        forget(buf)  # no hint: every chunk hashed, none written again
         hash_s, _ = _timed_save(inc, new_steps + 1, learner, buf)
     finally:
         shutil.rmtree(top, ignore_errors=True)

@@ -19,7 +19,6 @@ import dataclasses
 import functools
 import json
 import shutil
-import weakref
 from pathlib import Path
 
 import jax
@@ -135,40 +134,37 @@ def load_params(path: Path, num_actions: int | None = None, dueling: bool | None
 
 @dataclasses.dataclass
 class _Saved:
-    """What a checkpoint root's ``latest`` held when this process last wrote or read it."""
+    """What a checkpoint root's ``latest`` held when this buffer was last saved there or loaded from it."""
 
     name: str  # the step directory
     manifest: dict
-    replay: weakref.ref  # the buffer it was the state of
-    mark: tuple | None  # that buffer's write mark then
+    mark: tuple | None  # the buffer's write mark then
 
 
-_SAVED: dict[tuple[str, int], _Saved] = {}  # per (checkpoint root, id of the buffer): the next save's hint
+# The hint travels with the buffer it describes (an attribute of it, per checkpoint root), so a
+# new or another buffer never inherits one, and nothing outlives the buffer.
+HINT = "_checkpoint_hints"
 
 
 def _remember(root: Path, replay, saved: _Saved) -> None:
-    """Keep ``saved`` as the hint of ``replay``'s next save under ``root``; drop those of dead buffers."""
-    for key in [k for k, v in _SAVED.items() if v.replay() is None]:  # buffers gone since
-        del _SAVED[key]
-    _SAVED[(str(root.resolve()), id(replay))] = saved
+    """Keep ``saved`` as the hint of ``replay``'s next save under ``root``."""
+    hints = replay.__dict__.setdefault(HINT, {})
+    hints[str(root.resolve())] = saved
 
 
-def forget(run_dir: Path) -> None:
-    """Drop what this process remembers of ``run_dir``'s last checkpoint: the next save hashes every chunk."""
-    root = str((Path(run_dir) / "checkpoint").resolve())
-    for key in [k for k in _SAVED if k[0] == root]:
-        del _SAVED[key]
+def forget(replay) -> None:
+    """Drop ``replay``'s hints: its next save hashes every chunk (the checkpoint benchmark's reference)."""
+    replay.__dict__.pop(HINT, None)
 
 
 def _hints(root: Path, replay) -> tuple[dict, dict]:
     """(previous manifest entries, rows changed since) per array: the chunks a save need not hash.
 
-    Only when ``latest`` still names the checkpoint this process last saved (or loaded) of this
-    very buffer, and the buffer can tell which rows it wrote since; otherwise none: hash all.
+    Only when ``latest`` still names the checkpoint this buffer was last saved to (or loaded
+    from), and the buffer can tell which rows it wrote since; otherwise none: hash all.
     """
-    saved = _SAVED.get((str(root.resolve()), id(replay)))
-    if (saved is None or saved.mark is None or saved.replay() is not replay
-            or chunkstore.latest_name(root) != saved.name):
+    saved = replay.__dict__.get(HINT, {}).get(str(root.resolve()))
+    if saved is None or saved.mark is None or chunkstore.latest_name(root) != saved.name:
         return {}, {}
     rows = replay.rows_written_since(saved.mark)
     if rows is None:
@@ -217,7 +213,7 @@ def save_checkpoint(run_dir: Path, step: int, learner, replay, progress: dict, a
             shutil.rmtree(old, ignore_errors=True)
     # Only now that latest names the new checkpoint may the chunks no manifest names go.
     chunkstore.collect_garbage(chunks, chunkstore.referenced(manifest))
-    _remember(root, replay, _Saved(name, manifest, weakref.ref(replay), mark))
+    _remember(root, replay, _Saved(name, manifest, mark))
     return root / name
 
 
@@ -270,7 +266,7 @@ def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
     arrays = {key: load(f"array_{key}") for key in meta.get("arrays", [])}
     if manifest is not None:  # the buffer now holds exactly what the manifest describes: the next save's hint
         mark = replay.write_mark() if hasattr(replay, "write_mark") else None
-        _remember(root, replay, _Saved(folder.name, manifest, weakref.ref(replay), mark))
+        _remember(root, replay, _Saved(folder.name, manifest, mark))
     return {"learner": learner, "acting": acting, "progress": progress, "step": step, "arrays": arrays}
 
 
