@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from jax_mario import rundir
-from jax_mario.bench_runs import checkpoint_meta, config_differences
+from jax_mario.bench_runs import LearnError, checkpoint_meta, config_differences
 from jax_mario.checkpoint import CheckpointError, atomic_write
 from jax_mario.config import Config
 from jax_mario.episode_stats import flag_counts, from_start
@@ -136,16 +136,28 @@ def status(trial: Trial) -> str:
 
 def summary(trial: Trial) -> dict:
     """A trial's progress from its episodes.csv: agent steps, mean max x_pos of its last RECENT
-    from-start episodes (None before the first), flags from the level start, and its attempt."""
+    from-start episodes (None before the first), flags from the level start, and its attempt.
+
+    Agent steps are those of the last logged episode or of the last checkpoint, whichever is
+    later: a finished run's final steps belong to an episode that never ended, so no row has them.
+    """
     run_dir = Path(trial.config.run_dir)
     attempt = read_trial(run_dir).get("attempt", 0)
     if not (run_dir / "episodes.csv").exists():
         return {"steps": 0, "recent_max_x": None, "flags": 0, "attempt": attempt}
     episodes = rundir.read_episodes(run_dir)
-    steps = int(episodes["agent_steps"][-1]) if episodes["agent_steps"] else 0
+    steps = max(int(episodes["agent_steps"][-1]) if episodes["agent_steps"] else 0, _checkpointed_steps(run_dir))
     recent = from_start(episodes)["max_x_pos"][-RECENT:]
     return {"steps": steps, "recent_max_x": float(np.mean(recent)) if recent else None,
             "flags": flag_counts(episodes)[0], "attempt": attempt}
+
+
+def _checkpointed_steps(run_dir: Path) -> int:
+    try:
+        meta = checkpoint_meta(run_dir)
+    except LearnError:  # read between two writes: the next report has it
+        return 0
+    return int(meta["step"]) if meta else 0
 
 
 def read_trial(run_dir: Path) -> dict:

@@ -4,6 +4,12 @@ The corridor (jax_mario.corridor) has the same (4, 84, 84) uint8 observations as
 and an exactly known optimum (return 1); a myopic policy takes the 0.1 bait next to
 the start and a random walk scores about 0.3. The same Config, CNN, replay and loop as
 `bin/train.py --env corridor`, 1,000 agent steps, a fixed seed.
+
+Each run here costs a minute, so paths proven equal to one of these elsewhere do not get a
+run of their own: K updates in one scanned call equal K sequential ones
+(test_learner.py::test_update_many_equals_sequential_updates), and with two environments the
+sequential and overlapped loops differ only in which params act (test_loop.py). The dueling
+head learns here with every other lever on.
 """
 
 import pytest
@@ -43,22 +49,6 @@ def test_each_variant_learns_the_corridor(variant, tmp_path, random_return):
     assert greedy >= 0.9 * OPTIMAL_RETURN, (greedy, random_return)
 
 
-def test_k_updates_per_call_still_learn(tmp_path):
-    """The scanned K-update path (--updates-per-call) learns the corridor too."""
-    config = corridor_config("ddqn", tmp_path / "k4").replace(updates_per_call=4)
-    assert Trainer(config, tmp_path / "k4", progress_bar=False).run() == 0
-    params = load_params(tmp_path / "k4" / "params.msgpack", num_actions=2)
-    assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
-
-
-def test_the_dueling_head_learns_the_corridor(tmp_path):
-    """--dueling (Wang et al. 2016, equation 9): the same run with value and advantage streams learns too."""
-    config = corridor_config("ddqn", tmp_path / "dueling").replace(dueling=True)
-    assert Trainer(config, tmp_path / "dueling", progress_bar=False).run() == 0
-    params = load_params(tmp_path / "dueling" / "params.msgpack", num_actions=2, dueling=True)
-    assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
-
-
 @pytest.mark.parametrize("replay", ["stacks", "frames"])
 def test_prioritized_replay_learns_the_corridor(tmp_path, replay):
     """--priority proportional (Schaul et al. 2016), either layout; one update per 4 agent steps
@@ -70,9 +60,10 @@ def test_prioritized_replay_learns_the_corridor(tmp_path, replay):
     assert evaluate(make_environment(config), params, episodes=1, epsilon=0.0)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
 
 
-@pytest.mark.parametrize("loop", ["overlapped", "sequential"])
-def test_two_environments_learn_with_either_loop(tmp_path, loop):
-    """The same 1,000 agent steps from two environments (500 each) learn the corridor too."""
+def test_two_environments_learn_with_the_overlapped_loop(tmp_path):
+    """The same 1,000 agent steps from two environments (500 each), acting while the update runs,
+    learn the corridor too."""
+    loop = "overlapped"
     config = corridor_config("ddqn", tmp_path / loop).replace(num_envs=2, loop=loop)
     assert Trainer(config, tmp_path / loop, progress_bar=False).run() == 0
     params = load_params(tmp_path / loop / "params.msgpack", num_actions=2)

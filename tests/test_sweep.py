@@ -168,8 +168,11 @@ def test_status_new_continue_done(tmp_path, reference):
                                                      "train_every": 2, "target_every": 50, "checkpoint_every": 100,
                                                      "total_steps": 200}, None)[0]
     assert grid.status(trial) == "new"
-    ref = reference("ddqn", 0, TOTAL)
-    assert grid.status(trial.__class__(trial.name, trial.config.replace(run_dir=str(ref)), None)) == "done"
+    ref = reference("ddqn", 0, 200)
+    done = trial.__class__(trial.name, trial.config.replace(run_dir=str(ref)), None)
+    assert grid.status(done) == "done"
+    # The last episode ended before the budget; the progress line still shows all of it.
+    assert int(rows(ref)[-1]["agent_steps"]) < 200 and grid.summary(done)["steps"] == 200
     longer = trial.config.replace(run_dir=str(ref), total_steps=400)
     assert grid.status(trial.__class__(trial.name, longer, None)) == "continue"
     other = trial.config.replace(run_dir=str(ref), lr=0.1)
