@@ -15,12 +15,12 @@ from jax_mario.actors import KINDS as ACTOR_KINDS
 from jax_mario.env import ACTION_SETS, REWARDS, STAGES, WORLDS
 from jax_mario.exploration import SCHEDULES
 from jax_mario.learner import VARIANTS
+from jax_mario.restarts import KINDS as RESTARTS, WEIGHTS as RESTART_WEIGHTS
 
 ENVIRONMENTS = ("mario", "corridor")
 REPLAYS = ("auto", "stacks", "frames")
 LOOPS = ("overlapped", "sequential")
 PRIORITIES = ("none", "proportional")
-RESTARTS = ("none", "frontier")
 
 
 def _opt(default, help: str, choices=None, type=None):
@@ -89,6 +89,11 @@ class Config:
     restart_prob: float = _opt(0.5, "frontier restarts: probability that an episode starts from the archive")
     restart_cell: int = _opt(32, "frontier restarts: width in x_pos pixels of an archive cell")
     restart_every: int = _opt(8, "frontier restarts: agent steps between save points of an episode")
+    restart_weights: str = _opt("count", "frontier restarts: how a cell is drawn: count (Go-Explore: rarely "
+                                "chosen and rarely seen cells) or difficulty (Florensa et al. 2017: cells whose "
+                                "episodes get --restart-reach px further about half the time)", RESTART_WEIGHTS)
+    restart_reach: int = _opt(256, "difficulty weights: x_pos pixels past its start cell (or the flag) that make "
+                              "a restarted episode a success")
     # -- acting ------------------------------------------------------------------------------------
     num_envs: int = _opt(1, "environments stepped in parallel, each agent step of each one counted (the paper: 1)")
     actors: str = _opt("threads", "how several environments run: threads (nes-py releases the GIL) or one "
@@ -109,7 +114,7 @@ class Config:
         for name in ("frame_skip", "frame_stack", "episodes", "batch_size", "target_every", "train_every", "n_step",
                      "updates_per_call",
                      "num_envs", "buffer_size", "checkpoint_every", "epsilon_steps", "restart_cell",
-                     "restart_every"):
+                     "restart_every", "restart_reach"):
             _require(name, getattr(self, name) >= 1, "must be >= 1")
         for name in ("stall_steps", "total_steps", "priority_beta_steps"):
             value = getattr(self, name)

@@ -13,6 +13,17 @@ where ``chosen_c`` counts the episodes started from c and ``seen_c`` the save po
 fell in c. Cells the agent rarely reaches (the frontier) and rarely starts from weigh most,
 as in Go-Explore's count-based selection (its "times chosen" and "times seen" terms).
 
+With ``weights="difficulty"`` a cell is instead chosen for the intermediate difficulty of
+the episodes started from it (Florensa et al. 2017, "Reverse Curriculum Generation for
+Reinforcement Learning": train from starts the agent sometimes, but not always, gets past):
+
+    W(c) = q_c (1 - q_c),   q_c = (won_c + 1) / (tried_c + 2)
+
+where ``tried_c`` counts the ended episodes started from c and ``won_c`` those among them that
+got ``reach`` pixels past the cell's state or took the flag. q_c is the Laplace estimate of
+the success rate, so an untried cell weighs the most (1/4), and cells the agent always or
+never gets past fade alike, without Florensa's hard [0.1, 0.9] window.
+
 A cell keeps the first state that reached it and then survived ``every`` more agent steps
 (a state already falling into a pit is not worth returning to). It is stored as the
 action path from the level start: the emulator is deterministic, so replaying the path
@@ -31,6 +42,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 KINDS = ("none", "frontier")
+WEIGHTS = ("count", "difficulty")
 
 
 def cell_weights(chosen: np.ndarray, seen: np.ndarray) -> np.ndarray:
@@ -38,14 +50,25 @@ def cell_weights(chosen: np.ndarray, seen: np.ndarray) -> np.ndarray:
     return 1.0 / np.sqrt(1.0 + np.asarray(chosen, float)) + 1.0 / np.sqrt(1.0 + np.asarray(seen, float))
 
 
+def difficulty_weights(tried: np.ndarray, won: np.ndarray) -> np.ndarray:
+    """W(c) = q_c (1 - q_c), q_c = (won_c + 1) / (tried_c + 2) (Florensa et al. 2017's intermediate
+    difficulty, as the Bernoulli variance of a Laplace-smoothed success rate)."""
+    q = (np.asarray(won, float) + 1.0) / (np.asarray(tried, float) + 2.0)
+    return q * (1.0 - q)
+
+
 @dataclass
 class Cell:
-    """An archived cell: the action path from the level start to its state, its x_pos, its counts."""
+    """An archived cell: the action path from the level start to its state, its x_pos, its counts:
+    episodes started from it (chosen), save points in it (seen), and of the episodes started
+    from it those that ended (tried) and those that got past it (won)."""
 
     path: list
     x_pos: int
     chosen: int = 0
     seen: int = 0
+    tried: int = 0
+    won: int = 0
 
 
 @dataclass
@@ -55,15 +78,18 @@ class Stream:
     start_cell: int | None = None  # the archived cell this episode began from, None for the level start
     start_path: list = field(default_factory=list)  # actions from the level start to the episode's start
     pending: list | None = None  # [cell, agent steps into the episode, x_pos]: committed if it survives
+    max_x: int = 0  # the furthest x_pos of the episode under way
 
 
 class Archive:
     """Cells keyed by ``x_pos // cell_width``, each reached once and kept."""
 
-    def __init__(self, cell_width: int):
+    def __init__(self, cell_width: int, weights: str = "count"):
         if cell_width < 1:
             raise ValueError(f"invalid cell width {cell_width}: must be >= 1")
-        self.cell_width = cell_width
+        if weights not in WEIGHTS:
+            raise ValueError(f"unknown cell weights {weights!r}: valid choices are {', '.join(map(repr, WEIGHTS))}")
+        self.cell_width, self.weights = cell_width, weights
         self.cells: dict[int, Cell] = {}
 
     def cell_of(self, x_pos: int) -> int:
@@ -83,10 +109,21 @@ class Archive:
         if cell in self.cells:
             self.cells[cell].seen += 1
 
+    def outcome(self, cell: int, max_x: int, flag: bool, reach: int) -> None:
+        """Count an ended episode that started from ``cell``: won if it took the flag or got
+        ``reach`` pixels past the cell's state."""
+        c = self.cells[cell]
+        c.tried += 1
+        c.won += int(flag or max_x >= c.x_pos + reach)
+
     def probabilities(self) -> tuple[list[int], np.ndarray]:
         """The cells in key order and P(c) for each (module docstring)."""
         keys = sorted(self.cells)
-        w = cell_weights([self.cells[k].chosen for k in keys], [self.cells[k].seen for k in keys])
+        cells = [self.cells[k] for k in keys]
+        if self.weights == "difficulty":
+            w = difficulty_weights([c.tried for c in cells], [c.won for c in cells])
+        else:
+            w = cell_weights([c.chosen for c in cells], [c.seen for c in cells])
         return keys, w / w.sum()
 
     def choose(self, rng: np.random.Generator) -> int:
@@ -108,7 +145,7 @@ class Archive:
 class NoRestarts:
     """Every episode starts at the level start (the paper)."""
 
-    def after_step(self, actors, i: int, actions: list, x_pos: int, ended: bool) -> None:
+    def after_step(self, actors, i: int, actions: list, x_pos: int, ended: bool, flag: bool = False) -> None:
         pass
 
     def start(self, actors, i: int):
@@ -130,13 +167,16 @@ class NoRestarts:
 class FrontierRestarts(NoRestarts):
     """The archive, the per-environment save points and the draw of each episode's start."""
 
-    def __init__(self, num_envs: int, prob: float, cell_width: int, every: int, seed: int):
+    def __init__(self, num_envs: int, prob: float, cell_width: int, every: int, seed: int,
+                 weights: str = "count", reach: int = 256):
         if not 0 <= prob <= 1:
             raise ValueError(f"invalid restart probability {prob}: must be in [0, 1]")
         if every < 1:
             raise ValueError(f"invalid save-point interval {every}: must be >= 1")
-        self.prob, self.every = prob, every
-        self.archive = Archive(cell_width)
+        if reach < 1:
+            raise ValueError(f"invalid reach {reach}: must be >= 1")
+        self.prob, self.every, self.reach = prob, every, reach
+        self.archive = Archive(cell_width, weights)
         self.streams = [Stream() for _ in range(num_envs)]
         # Its own generator, from the run's seed: the starts do not disturb any other draw.
         self.rng = np.random.default_rng([seed, 0x5EED])
@@ -144,14 +184,18 @@ class FrontierRestarts(NoRestarts):
     def _pending_cells(self) -> set:
         return {s.pending[0] for s in self.streams if s.pending is not None}
 
-    def after_step(self, actors, i: int, actions: list, x_pos: int, ended: bool) -> None:
+    def after_step(self, actors, i: int, actions: list, x_pos: int, ended: bool, flag: bool = False) -> None:
         """At a save point (every ``every`` steps of an episode): commit the state offered at
-        the previous one, which has now survived, and offer this one if its cell is new."""
+        the previous one, which has now survived, and offer this one if its cell is new. At
+        the end of an episode that began from a cell, count its outcome there."""
         s = self.streams[i]
+        s.max_x = max(s.max_x, int(x_pos))
         if ended:
             if s.pending is not None:  # it did not survive long enough (or the episode was cut)
                 actors.forget(i, s.pending[0])
                 s.pending = None
+            if s.start_cell is not None:
+                self.archive.outcome(s.start_cell, s.max_x, flag, self.reach)
             return
         t = len(actions)
         if t % self.every:
@@ -169,6 +213,7 @@ class FrontierRestarts(NoRestarts):
     def start(self, actors, i: int):
         s = self.streams[i]
         restart = self.rng.random() < self.prob  # drawn at every episode end, so the stream of draws is fixed
+        s.max_x = 0
         if not restart or not len(self.archive):
             s.start_cell, s.start_path = None, []
             return None
@@ -191,10 +236,12 @@ class FrontierRestarts(NoRestarts):
         self.rng.bit_generator.state = state["rng"]
 
 
-def make_restarts(kind: str, num_envs: int, prob: float, cell_width: int, every: int, seed: int):
-    """The restarts a config names: ``none`` (the level start) or ``frontier``."""
+def make_restarts(kind: str, num_envs: int, prob: float, cell_width: int, every: int, seed: int,
+                  weights: str = "count", reach: int = 256):
+    """The restarts a config names: ``none`` (the level start) or ``frontier``, its cells drawn
+    by ``weights`` (``count``: Go-Explore's; ``difficulty``: Florensa et al.'s, with ``reach``)."""
     if kind not in KINDS:
         raise ValueError(f"unknown restarts {kind!r}: valid choices are {', '.join(map(repr, KINDS))}")
     if kind == "none":
         return NoRestarts()
-    return FrontierRestarts(num_envs, prob, cell_width, every, seed)
+    return FrontierRestarts(num_envs, prob, cell_width, every, seed, weights, reach)

@@ -101,7 +101,8 @@ class Trainer:
         self.actors = make_actors(config.actors, functools.partial(make_environment, config), config.num_envs,
                                   obs_shape)
         self.restarts = make_restarts(config.restarts, config.num_envs, config.restart_prob, config.restart_cell,
-                                      config.restart_every, config.seed)
+                                      config.restart_every, config.seed, config.restart_weights,
+                                      config.restart_reach)
         try:
             self.p = Progress(envs=[Episode(start_x_pos=self.level_start_x) for _ in range(config.num_envs)])
             self.obs = self.actors.reset(seed=config.seed)
@@ -196,7 +197,7 @@ class Trainer:
                                bool(truncated[i]), stream=i)
             e.take(actions[i], rewards[i], infos[i]["x_pos"])
             self.restarts.after_step(self.actors, i, e.actions, int(infos[i]["x_pos"]),
-                                     bool(terminated[i] or truncated[i]))
+                                     bool(terminated[i] or truncated[i]), bool(infos[i].get("flag_get")))
         before = p.steps
         p.steps += len(p.envs)
         self._learn(before)

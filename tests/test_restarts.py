@@ -10,7 +10,7 @@ from jax_mario.cli import train_main
 from jax_mario.config import Config
 from jax_mario.corridor import Corridor
 from jax_mario.env import make_env
-from jax_mario.restarts import Archive, FrontierRestarts, cell_weights, make_restarts
+from jax_mario.restarts import Archive, FrontierRestarts, cell_weights, difficulty_weights, make_restarts
 from jax_mario.train import Trainer
 from runs import rows, train, untimed
 
@@ -136,6 +136,58 @@ def test_cell_weights_and_probabilities_by_hand():
     assert 400 < draws.count(1) < 700 and draws.count(1) + draws.count(3) == 2000
 
 
+def test_difficulty_weights_by_hand():
+    """Florensa et al. (2017)'s intermediate difficulty: q = (won + 1) / (tried + 2), W = q (1 - q)."""
+    np.testing.assert_allclose(difficulty_weights([0, 2, 8, 8], [0, 1, 8, 0]),
+                               [1 / 4, 1 / 4, 0.9 * 0.1, 0.1 * 0.9])
+    a = Archive(100, "difficulty")
+    a.add(1, [], 100)
+    a.add(2, [3], 200)
+    for max_x, flag in [(150, False), (299, False), (300, False), (120, True)]:
+        a.outcome(1, max_x, flag, reach=200)  # won: 300 px (100 + 200) or the flag
+    assert (a.cells[1].tried, a.cells[1].won) == (4, 2) and a.cells[1].chosen == 0
+    keys, p = a.probabilities()
+    # cell 1: q = 3/6, W = 1/4; cell 2, untried: q = 1/2, W = 1/4
+    assert keys == [1, 2]
+    np.testing.assert_allclose(p, [0.5, 0.5])
+    for _ in range(8):
+        a.outcome(2, 200, False, reach=200)  # never gets past: q = 1/10
+    np.testing.assert_allclose(a.probabilities()[1], np.array([0.25, 0.09]) / 0.34)
+    with pytest.raises(ValueError, match="valid choices are 'count', 'difficulty'"):
+        Archive(10, "uniform")
+
+
+def test_episodes_from_a_cell_count_their_outcome_there():
+    r, actors = FrontierRestarts(1, prob=1.0, cell_width=10, every=1, seed=0, weights="difficulty", reach=15), None
+    actors = Recorder()
+    for t, x in enumerate([10, 20, 30], start=1):
+        r.after_step(actors, 0, list(range(t)), x, ended=False)
+    r.after_step(actors, 0, [0, 1, 2, 3], 31, ended=True)  # a from-start episode: no cell's outcome
+    assert sorted(r.archive.cells) == [1, 2] and all(c.tried == 0 for c in r.archive.cells.values())
+    outcomes = []
+    for xs, flag in [([24, 22], False), ([30, 12], False), ([5], True)]:
+        assert r.start(actors, 0) is not None
+        cell = r.streams[0].start_cell
+        for t, x in enumerate(xs, start=1):
+            r.after_step(actors, 0, [9] * t, x, ended=t == len(xs), flag=flag and t == len(xs))
+        start_x = r.archive.cells[cell].x_pos
+        outcomes.append((cell, flag or max(xs) >= start_x + 15))
+    for cell in (1, 2):
+        c = r.archive.cells[cell]
+        assert (c.tried, c.won) == (sum(k == cell for k, _ in outcomes), sum(k == cell and w for k, w in outcomes))
+    # The counts travel in the checkpoint; a state without them (an older run) loads as zeros.
+    copy = FrontierRestarts(1, prob=1.0, cell_width=10, every=1, seed=0, weights="difficulty", reach=15)
+    copy.load_state(json.loads(json.dumps(r.state())))
+    assert copy.archive.cells == r.archive.cells and copy.streams == r.streams
+    old = json.loads(json.dumps(r.state()))
+    for _, cell in old["archive"]["cells"]:
+        del cell["tried"], cell["won"]
+    for stream in old["streams"]:
+        del stream["max_x"]
+    copy.load_state(old)
+    assert all(c.tried == c.won == 0 for c in copy.archive.cells.values()) and copy.streams[0].max_x == 0
+
+
 class Recorder:
     """Actors stand-in that records the save-state calls (the archive's own logic under test)."""
 
@@ -228,6 +280,8 @@ def test_mario_run_with_restarts_logs_its_starts_and_counts_only_from_start_wins
     (["--restart-prob", "1.5"], "--restart-prob: must be in [0, 1]"),
     (["--restart-cell", "0"], "--restart-cell: must be >= 1"),
     (["--restart-every", "0"], "--restart-every: must be >= 1"),
+    (["--restart-weights", "uniform"], "invalid choice: 'uniform' (choose from 'count', 'difficulty')"),
+    (["--restart-reach", "0"], "--restart-reach: must be >= 1"),
 ])
 def test_bad_restart_flags_exit_2(tmp_path, capsys, flags, message):
     with pytest.raises(SystemExit) as e:
@@ -255,9 +309,10 @@ def test_corridor_snapshot_round_trip():
 
 def test_mario_resume_with_every_lever_equals_one_go(tmp_path):
     """On the emulator, two environments, frontier restarts (returns from cached save states in
-    one go, by replaying paths after the resume), prioritized frame replay, 2-step returns and
-    the dueling head: 200 + resume + 200 agent steps = 400 in one go."""
+    one go, by replaying paths after the resume) drawn by difficulty, prioritized frame replay,
+    2-step returns and the dueling head: 200 + resume + 200 agent steps = 400 in one go."""
     flags = ["--restarts", "frontier", "--restart-prob", "1.0", "--restart-cell", "16", "--restart-every", "4",
+             "--restart-weights", "difficulty", "--restart-reach", "160",
              "--priority", "proportional", "--priority-beta-steps", "400", "--dueling", "--num-envs", "2",
              "--replay", "frames", "--n-step", "2", "--train-every", "8", "--episodes", "100000"]
     assert train(tmp_path / "one", *flags, "--total-steps", "400") == 0
@@ -266,4 +321,11 @@ def test_mario_resume_with_every_lever_equals_one_go(tmp_path):
     one = rows(tmp_path / "one")
     assert untimed(one) == untimed(rows(tmp_path / "split"))
     assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "split" / "params.msgpack").read_bytes()
-    assert any(r["restarted"] == "1" for r in one)
+    restarted = [r for r in one if r["restarted"] == "1"]
+    # Every logged restarted episode ended, so each is one outcome at its start cell: won when
+    # it took the flag or got 160 px past the state it began from.
+    saved = json.loads((tmp_path / "one" / "checkpoint" / "step-0000000400" / "progress.json").read_text())
+    cells = [c for _, c in saved["progress"]["restarts"]["archive"]["cells"]]
+    won = [r for r in restarted if r["flag_get"] == "1" or int(r["max_x_pos"]) >= int(r["start_x_pos"]) + 160]
+    assert sum(c["tried"] for c in cells) == len(restarted) > 0
+    assert 0 < sum(c["won"] for c in cells) == len(won) < len(restarted)
