@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from jax_mario.bench_runs import LearnError, checkpoint_meta
 from jax_mario.checkpoint import CheckpointError
 from jax_mario.cli import Parser, _fail
 from jax_mario.config import Config
@@ -54,20 +55,35 @@ def group_name(run_dir: Path, field: str) -> str:
     return str(getattr(read_config(run_dir), field))
 
 
-def run_score(episodes: dict, metric: str, window: int) -> tuple[float, bool]:
+def trained_steps(run_dir: Path, episodes: dict) -> int:
+    """The agent steps a run trained: its newest checkpoint's; without a checkpoint (a run's logs
+    kept apart, as in results/) its budget, --total-steps; without one, its last row's.
+
+    Not the last row's alone: the steps after the last episode that ended count too, and runs of
+    one budget must be censored at one value, or a censored pair would not tie."""
+    meta = checkpoint_meta(run_dir)
+    if meta is not None:
+        return int(meta["step"])
+    total = read_config(run_dir).total_steps
+    return int(total) if total is not None else int(episodes["agent_steps"][-1])
+
+
+def run_score(episodes: dict, metric: str, window: int, steps: int | None = None) -> tuple[float, bool]:
     """(score, censored) of one run, from its episodes from the level start only.
 
     win_rate: the share of flags among the last ``window`` of them (all, if fewer); max_x: the
     mean max_x_pos over those; first_flag: the agent steps of the first flag from the start, or,
-    without one, the run's total agent steps (its last row) and censored = True.
-    Raises ValueError when the run has no episode from the level start.
+    without one, the run's trained agent ``steps`` (:func:`trained_steps`; default its last row's)
+    and censored = True. Raises ValueError when the run has no episode from the level start.
     """
     start = from_start(episodes)
     if not start["episode"]:
         raise ValueError("no episodes from the level start")
     if metric == "first_flag":
         hit = first_flag(episodes)
-        return (float(hit["agent_steps"]), False) if hit else (float(episodes["agent_steps"][-1]), True)
+        if hit:
+            return float(hit["agent_steps"]), False
+        return float(episodes["agent_steps"][-1] if steps is None else steps), True
     column = {"win_rate": "flag_get", "max_x": "max_x_pos"}[metric]
     last = np.asarray(start[column][-window:], float)
     return float((last != 0).mean() if metric == "win_rate" else last.mean()), False
@@ -128,7 +144,7 @@ def _fmt(value: float, metric: str) -> str:
 def format_report(report: dict) -> str:
     """The report as a title line, a Markdown table and a line "P(X > Y) = p" per ordered pair."""
     metric, flag = report["metric"], report["metric"] == "first_flag"
-    title = (f"{metric}: agent steps to the first flag (censored: no flag, counted at the run's last step)"
+    title = (f"{metric}: agent steps to the first flag (censored: no flag, counted at the steps the run trained)"
              if flag else f"{metric} over the last {report['window']} episodes")
     lines = [f"{title}; episodes from the level start only", "",
              "| group | runs | mean | IQM | 95 % CI |" + (" censored |" if flag else "") + " scores |",
@@ -222,8 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     for d in run_dirs:
         try:
             name, episodes = group_name(d, args.group_by), read_episodes(d)
-            score = run_score(episodes, args.metric, args.window)
-        except CheckpointError as e:
+            score = run_score(episodes, args.metric, args.window, trained_steps(d, episodes))
+        except (CheckpointError, LearnError) as e:
             return _fail(str(e))
         except (ValueError, OSError) as e:
             return _fail(f"{d}: {e}")

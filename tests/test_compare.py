@@ -9,10 +9,11 @@ from jax_mario import compare, rundir
 from jax_mario.config import Config
 
 
-def make_run(path, rows, variant="ddqn", seed=0, preset=None):
+def make_run(path, rows, variant="ddqn", seed=0, preset=None, total_steps=None):
     """A run dir with config.json and episodes.csv; rows: (agent_steps, reward, max_x, flag, restarted)."""
     path.mkdir(parents=True)
-    rundir.write_config(path, Config(variant=variant, seed=seed, env="corridor"), preset=preset)
+    rundir.write_config(path, Config(variant=variant, seed=seed, env="corridor", total_steps=total_steps),
+                        preset=preset)
     log = rundir.EpisodeLog(path)
     for i, (steps, reward, max_x, flag, restarted) in enumerate(rows, 1):
         row = dict.fromkeys(rundir.CSV_COLUMNS, 0)
@@ -136,6 +137,16 @@ def test_first_flag_censored_run(tmp_path, capsys):
     assert report["improvement"] == {"ddqn>dqn": pytest.approx(0.75), "dqn>ddqn": pytest.approx(0.25)}
     code, out, _ = run_main(capsys, exp, "--metric", "first_flag", "--resamples", "500")
     assert "censored |" in out and "| dqn | 2 | 750 | 750 | [600, 900] | 1 | 900, 600 |" in out
+
+
+def test_runs_of_one_budget_without_a_flag_are_censored_at_it_and_tie(tmp_path, capsys):
+    """Their last episodes ended at 950 and 990 of 1,000 agent steps: both count 1,000."""
+    make_run(tmp_path / "dqn-seed0", [(500, 0, 50, 0, 0), (950, 0, 60, 0, 0)], variant="dqn", total_steps=1000)
+    make_run(tmp_path / "ddqn-seed0", [(400, 0, 50, 0, 0), (990, 0, 70, 0, 0)], total_steps=1000)
+    code, out, _ = run_main(capsys, tmp_path, "--metric", "first_flag", "--json", "--resamples", "100")
+    report = json.loads(out)
+    assert code == 0 and [report["groups"][g]["scores"] for g in ("ddqn", "dqn")] == [[1000], [1000]]
+    assert report["improvement"] == {"ddqn>dqn": 0.5, "dqn>ddqn": 0.5}
 
 
 def test_experiment_dir_grouped_by_variant_and_seed(tmp_path, capsys):
