@@ -22,6 +22,7 @@ from jax_mario.cli import Parser, _fail
 from jax_mario.config import Config
 from jax_mario.episode_stats import first_flag, from_start
 from jax_mario.plot import trailing_mean
+from jax_mario.presets import apply_preset
 from jax_mario.rundir import read_config, read_episodes
 
 METRICS = ("win_rate", "max_x", "first_flag")
@@ -187,8 +188,24 @@ def band(curves: list, resamples: int = 10_000, seed: int = 0) -> tuple:
     return grid, out
 
 
-def plot_groups(curves: dict, out: Path, window: int, resamples: int = 10_000, seed: int = 0) -> None:
-    """Figure 1 with a confidence band per group (``curves``: name -> run_curves of each run) into ``out``."""
+def shared_settings(run_dirs: list, group_by: str) -> str:
+    """The settings every run shares, as a figure says which settings made it: the preset, if
+    one, and the config fields equal in every run that differ from its defaults (the paper's, or
+    the preset's), leaving out the grouping field, the seed and the run directory."""
+    configs = [read_config(d) for d in run_dirs]
+    presets = {json.loads((Path(d) / "config.json").read_text()).get("preset") for d in run_dirs}
+    preset = presets.pop() if len(presets) == 1 else None
+    base = Config(**apply_preset(preset, {}))
+    fields = [f.name for f in dataclasses.fields(Config) if f.name not in {group_by, "seed", "run_dir"}]
+    shared = [f"{k}={getattr(configs[0], k)}" for k in fields
+              if all(getattr(c, k) == getattr(configs[0], k) for c in configs) and getattr(configs[0], k) != getattr(base, k)]
+    return ", ".join(([f"preset {preset}"] if preset else []) + shared) or "the paper's settings"
+
+
+def plot_groups(curves: dict, out: Path, window: int, resamples: int = 10_000, seed: int = 0,
+                settings: str = "") -> None:
+    """Figure 1 with a confidence band per group (``curves``: name -> run_curves of each run) into
+    ``out``, captioned with the ``settings`` the runs share."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -203,7 +220,8 @@ def plot_groups(curves: dict, out: Path, window: int, resamples: int = 10_000, s
                 ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.2)
     axes[0].set(title=f"Reward, trailing mean over {window} episodes", xlabel="agent steps", ylabel="reward")
     axes[1].set(title=f"Wins over the last {window} episodes", xlabel="agent steps", ylabel="win %")
-    fig.suptitle(f"Mean over runs, 95 % bootstrap band; window {window}; episodes from the level start only")
+    fig.suptitle(f"Mean over runs, 95 % bootstrap band; window {window}; episodes from the level start only"
+                 + (f"\n{settings}" if settings else ""))
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend()
@@ -248,5 +266,6 @@ def main(argv: list[str] | None = None) -> int:
     report = summarize(groups, args.metric, args.window, args.resamples, args.seed)
     print(json.dumps(report) if args.json else format_report(report))
     if args.plot:
-        plot_groups(curves, Path(args.plot), args.window, args.resamples, args.seed)
+        plot_groups(curves, Path(args.plot), args.window, args.resamples, args.seed,
+                    shared_settings(run_dirs, args.group_by))
     return 0

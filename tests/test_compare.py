@@ -7,6 +7,7 @@ import pytest
 
 from jax_mario import compare, rundir
 from jax_mario.config import Config
+from jax_mario.presets import apply_preset
 
 
 def make_run(path, rows, variant="ddqn", seed=0, preset=None, total_steps=None):
@@ -194,6 +195,19 @@ def test_plot_writes_png(tmp_path, capsys):
     out = tmp_path / "fig.png"
     assert run_main(capsys, exp, "--plot", out, "--window", "2", "--resamples", "200")[0] == 0
     assert out.stat().st_size > 0 and out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_figure_names_the_settings_its_runs_share(tmp_path):
+    a = make_run(tmp_path / "ddqn-seed0", [(100, 0, 50, 0, 0)], total_steps=1000)
+    b = make_run(tmp_path / "dqn-seed1", [(100, 0, 50, 0, 0)], variant="dqn", seed=1, total_steps=1000)
+    assert compare.shared_settings([a, b], "variant") == "env=corridor, total_steps=1000"
+    assert compare.shared_settings([a, b], "env") == "total_steps=1000"
+    # A preset run: its preset's values are not repeated, only what differs from them.
+    c = make_run(tmp_path / "dqn-seed2", [(100, 0, 50, 0, 0)], variant="dqn", seed=2)
+    rundir.write_config(c, Config(**apply_preset("flag", {"n_step": 5}), variant="dqn", seed=2, env="corridor"),
+                        preset="flag")
+    assert compare.shared_settings([c], "variant") == "preset flag, env=corridor, n_step=5"
+    assert compare.shared_settings([a, c], "variant") == "env=corridor"
 
 
 @pytest.mark.parametrize("argv", [
