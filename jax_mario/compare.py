@@ -51,9 +51,14 @@ def find_runs(paths: list) -> list[Path]:
 def group_name(run_dir: Path, field: str) -> str:
     """str() of the run's Config ``field``, or of config.json's top-level ``preset`` key."""
     if field == "preset":
-        read_config(run_dir)  # a one-line CheckpointError for a broken config.json
-        return str(json.loads((Path(run_dir) / "config.json").read_text()).get("preset"))
+        return str(preset_of(run_dir))
     return str(getattr(read_config(run_dir), field))
+
+
+def preset_of(run_dir: Path) -> str | None:
+    """config.json's top-level ``preset`` key (None for a run without one)."""
+    read_config(run_dir)  # a one-line CheckpointError for a broken config.json
+    return json.loads((Path(run_dir) / "config.json").read_text()).get("preset")
 
 
 def trained_steps(run_dir: Path, episodes: dict) -> int:
@@ -193,7 +198,7 @@ def shared_settings(run_dirs: list, group_by: str) -> str:
     one, and the config fields equal in every run that differ from its defaults (the paper's, or
     the preset's), leaving out the grouping field, the seed and the run directory."""
     configs = [read_config(d) for d in run_dirs]
-    presets = {json.loads((Path(d) / "config.json").read_text()).get("preset") for d in run_dirs}
+    presets = {preset_of(d) for d in run_dirs}
     preset = presets.pop() if len(presets) == 1 else None
     base = Config(**apply_preset(preset, {}))
     fields = [f.name for f in dataclasses.fields(Config) if f.name not in {group_by, "seed", "run_dir"}]
