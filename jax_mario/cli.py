@@ -101,7 +101,15 @@ def evaluate_main(argv: list[str] | None = None) -> int:
                         "(draw it with bin/plot.py --trace)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the exploration draws (default 0)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    parser.add_argument("--save", action="store_true", help="also keep the result in RUN_DIR/evaluate.json, "
+                        "by epsilon (bin/compare.py --metric eval_win_rate|eval_max_x reads it)")
     args = parser.parse_args(argv)
+    if args.save and (args.random or args.source is None or not Path(args.source).is_dir()):
+        parser.error("--save keeps the result in a run directory's evaluate.json: give RUN_DIR, not a params "
+                     "file or --random")
+    if args.save and any(getattr(args, k) is not None for k in ("world", "stage", "actions")):
+        parser.error("--save keeps evaluations on the run's own level and actions: drop --world, --stage and "
+                     "--actions")
     if args.trace and args.random:
         parser.error("--trace needs params: the random policy has no Q-values")
     if (args.source is None) == (not args.random):
@@ -149,7 +157,10 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         from jax_mario.diagnostics import write_trace
 
         write_trace(Path(args.trace), trace, env.get_action_meanings())
-    result.update(world=config.world, stage=config.stage, source=args.source, record=args.record)
+    result.update(world=config.world, stage=config.stage, stall_steps=config.stall_steps, source=args.source,
+                  record=args.record)
+    if args.save:
+        print(f"saved to {rundir.save_evaluation(Path(args.source), result)}", file=sys.stderr)
     if args.json:
         print(json.dumps(result))
     else:

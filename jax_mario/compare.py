@@ -1,7 +1,8 @@
 """Statistics over training runs: `python bin/compare.py DIR... [--group-by FIELD] [--metric M]`.
 
-Each run gets one score, from the episodes that began at the level start only (restarted == 0,
-see jax_mario.episode_stats); runs are grouped by a Config field (or the preset) and each group
+Each run gets one score, from its training episodes that began at the level start only
+(restarted == 0, see jax_mario.episode_stats), or, for the eval_ metrics, from its evaluation
+after training (evaluate.json, written by ``bin/evaluate.py RUN_DIR --save``); runs are grouped by a Config field (or the preset) and each group
 is summarised as rliable does (Agarwal et al. 2021, "Deep RL at the edge of the statistical
 precipice"): the interquartile mean (IQM) with a 95 % percentile bootstrap confidence interval,
 and the probability of improvement of each group over each other one.
@@ -23,9 +24,9 @@ from jax_mario.config import Config
 from jax_mario.episode_stats import first_flag, from_start
 from jax_mario.plot import trailing_mean
 from jax_mario.presets import apply_preset
-from jax_mario.rundir import read_config, read_episodes
+from jax_mario.rundir import read_config, read_episodes, read_evaluation
 
-METRICS = ("win_rate", "max_x", "first_flag")
+METRICS = ("win_rate", "max_x", "first_flag", "eval_win_rate", "eval_max_x")
 GROUP_FIELDS = tuple(f.name for f in dataclasses.fields(Config)) + ("preset",)
 FORMATS = (".png", ".pdf", ".svg")
 GRID_POINTS = 200
@@ -95,6 +96,12 @@ def run_score(episodes: dict, metric: str, window: int, steps: int | None = None
     return float((last != 0).mean() if metric == "win_rate" else last.mean()), False
 
 
+def eval_score(evaluation: dict, metric: str) -> tuple[float, bool]:
+    """(score, False) of one run from its saved evaluation (rundir.read_evaluation): eval_win_rate
+    its win rate, eval_max_x its mean max x_pos over the evaluation episodes."""
+    return float(evaluation["win_rate" if metric == "eval_win_rate" else "mean_max_x_pos"]), False
+
+
 def iqm(scores) -> float:
     """Interquartile mean: the mean of the middle 50 % (scipy.stats.trim_mean(scores, 0.25), as rliable)."""
     return float(stats.trim_mean(np.asarray(scores, float), 0.25))
@@ -144,15 +151,23 @@ def summarize(groups: dict, metric: str, window: int, resamples: int = 10_000, s
 
 
 def _fmt(value: float, metric: str) -> str:
-    return f"{value:.3f}" if metric == "win_rate" else f"{value:.1f}" if metric == "max_x" else f"{value:,.0f}"
+    kind = metric.removeprefix("eval_")
+    return f"{value:.3f}" if kind == "win_rate" else f"{value:.1f}" if kind == "max_x" else f"{value:,.0f}"
+
+
+def _title(report: dict) -> str:
+    metric = report["metric"]
+    if metric == "first_flag":
+        return f"{metric}: agent steps to the first flag (censored: no flag, counted at the steps the run trained)"
+    if metric.startswith("eval_"):
+        return f"{metric}: evaluation after training at epsilon {report['epsilon']:g} (evaluate.json)"
+    return f"{metric} over the last {report['window']} training episodes"
 
 
 def format_report(report: dict) -> str:
     """The report as a title line, a Markdown table and a line "P(X > Y) = p" per ordered pair."""
     metric, flag = report["metric"], report["metric"] == "first_flag"
-    title = (f"{metric}: agent steps to the first flag (censored: no flag, counted at the steps the run trained)"
-             if flag else f"{metric} over the last {report['window']} episodes")
-    lines = [f"{title}; episodes from the level start only", "",
+    lines = [f"{_title(report)}; episodes from the level start only", "",
              "| group | runs | mean | IQM | 95 % CI |" + (" censored |" if flag else "") + " scores |",
              "|---|---:|---:|---:|---|" + ("---:|" if flag else "") + "---|"]
     for name, g in report["groups"].items():
@@ -242,6 +257,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="a Config field or preset (default: variant)")
     parser.add_argument("--metric", default="win_rate", choices=METRICS)
     parser.add_argument("--window", type=int, default=100, help="last W episodes from the start (default 100)")
+    parser.add_argument("--eval-epsilon", type=float, default=0.02,
+                        help="the saved evaluation the eval_ metrics read (default 0.02, the paper's)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", metavar="FILE", help="Figure 1 with a bootstrap band per group (.png/.pdf/.svg)")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
@@ -261,7 +278,8 @@ def main(argv: list[str] | None = None) -> int:
     for d in run_dirs:
         try:
             name, episodes = group_name(d, args.group_by), read_episodes(d)
-            score = run_score(episodes, args.metric, args.window, trained_steps(d, episodes))
+            score = (eval_score(read_evaluation(d, args.eval_epsilon), args.metric) if args.metric.startswith("eval_")
+                     else run_score(episodes, args.metric, args.window, trained_steps(d, episodes)))
         except (CheckpointError, LearnError) as e:
             return _fail(str(e))
         except (ValueError, OSError) as e:
@@ -269,6 +287,8 @@ def main(argv: list[str] | None = None) -> int:
         groups.setdefault(name, []).append(score)
         curves.setdefault(name, []).append(run_curves(episodes, args.window))
     report = summarize(groups, args.metric, args.window, args.resamples, args.seed)
+    if args.metric.startswith("eval_"):
+        report["epsilon"] = args.eval_epsilon
     print(json.dumps(report) if args.json else format_report(report))
     if args.plot:
         plot_groups(curves, Path(args.plot), args.window, args.resamples, args.seed,

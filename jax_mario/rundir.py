@@ -8,6 +8,7 @@
         tb/                TensorBoard events (tensorboardX: needs neither torch nor TensorFlow)
         params.msgpack     the online params, the export (see checkpoint.load_params)
         checkpoint/        the full training state for exact resume
+        evaluate.json      evaluations from the level start (bin/evaluate.py --save), by epsilon
 """
 
 from __future__ import annotations
@@ -109,3 +110,33 @@ def read_episodes(run_dir: Path) -> dict:
         rows = list(csv.DictReader(f))
     # Logs written before frontier restarts lack their columns: every episode began at the level start.
     return {c: [float(r[c]) if c in r else 0.0 for r in rows] for c in CSV_COLUMNS}
+
+
+EVALUATIONS = "evaluate.json"
+
+
+def evaluation_key(epsilon: float) -> str:
+    """The key of an evaluation at ``epsilon`` in evaluate.json: "epsilon 0.02", "epsilon 0"."""
+    return f"epsilon {epsilon:g}"
+
+
+def save_evaluation(run_dir: Path, result: dict) -> Path:
+    """Add ``result`` (jax_mario.evaluate.evaluate's, with its ``epsilon``) to the run's evaluate.json
+    under :func:`evaluation_key`, replacing an older one at that epsilon and keeping the others."""
+    path = Path(run_dir) / EVALUATIONS
+    saved = json.loads(path.read_text()) if path.exists() else {}
+    saved[evaluation_key(result["epsilon"])] = result
+    atomic_write(path, json.dumps(saved, indent=1).encode())
+    return path
+
+
+def read_evaluation(run_dir: Path, epsilon: float) -> dict:
+    """The run's saved evaluation at ``epsilon``; ValueError saying how to make one if there is none."""
+    path = Path(run_dir) / EVALUATIONS
+    saved = json.loads(path.read_text()) if path.exists() else {}
+    key = evaluation_key(epsilon)
+    if key not in saved:
+        has = f"{path} has {', '.join(saved) or 'none'}" if path.exists() else f"no {path}"
+        raise ValueError(f"no evaluation at epsilon {epsilon:g} ({has}); make one with: python bin/evaluate.py "
+                         f"{run_dir} --episodes 20 --epsilon {epsilon:g} --save")
+    return saved[key]

@@ -72,6 +72,36 @@ def test_run_without_from_start_episodes_is_an_error(tmp_path, capsys):
     assert err.count("\n") == 1 and "only-restarts" in err and "level start" in err
 
 
+def evaluated_run(path, variant, win_rate, mean_max_x, epsilon=0.02):
+    run = wins_run(path, [0], variant=variant)
+    rundir.save_evaluation(run, {"epsilon": epsilon, "win_rate": win_rate, "mean_max_x_pos": mean_max_x})
+    return run
+
+
+def test_eval_metrics_score_the_saved_evaluation_not_the_training_episodes(tmp_path, capsys):
+    for seed, (win, x) in enumerate([(0.1, 800.0), (0.5, 2000.0), (0.3, 1200.0), (0.9, 3000.0)]):
+        evaluated_run(tmp_path / "exp" / f"ddqn-seed{seed}", "ddqn", win, x)
+    evaluated_run(tmp_path / "exp" / "dqn-seed0", "dqn", 0.0, 700.0)
+    code, out, _ = run_main(capsys, tmp_path / "exp", "--metric", "eval_win_rate", "--json")
+    report = json.loads(out)
+    assert code == 0 and report["epsilon"] == 0.02
+    ddqn = report["groups"]["ddqn"]
+    # Sorted by run name: seeds 0-3. IQM of four = mean of the middle two (0.3, 0.5).
+    assert ddqn["scores"] == [0.1, 0.5, 0.3, 0.9] and ddqn["iqm"] == pytest.approx(0.4)
+    assert report["improvement"]["ddqn>dqn"] == 1.0
+    code, out, _ = run_main(capsys, tmp_path / "exp", "--metric", "eval_max_x")
+    assert code == 0 and "| ddqn | 4 | 1750.0 | 1600.0 |" in out and "epsilon 0.02" in out
+
+
+def test_a_missing_evaluation_is_one_line_naming_the_command(tmp_path, capsys):
+    run = evaluated_run(tmp_path / "ddqn-seed0", "ddqn", 0.5, 2000.0, epsilon=0.0)
+    code, out, err = run_main(capsys, run, "--metric", "eval_win_rate")
+    assert code == 1 and err.count("\n") == 1
+    assert "has epsilon 0)" in err and f"bin/evaluate.py {run} --episodes 20 --epsilon 0.02 --save" in err
+    code, out, _ = run_main(capsys, run, "--metric", "eval_win_rate", "--eval-epsilon", "0", "--json")
+    assert code == 0 and json.loads(out)["groups"]["ddqn"]["scores"] == [0.5]
+
+
 def test_iqm_of_symmetric_scores_and_ci():
     report = compare.summarize({"a": [(float(s), False) for s in range(8)]}, "max_x", 100, resamples=2000)
     g = report["groups"]["a"]
@@ -160,7 +190,7 @@ def test_experiment_dir_grouped_by_variant_and_seed(tmp_path, capsys):
     (exp / "notes").mkdir()
     code, out, _ = run_main(capsys, exp, "--resamples", "500")
     assert code == 0
-    assert "win_rate over the last 100 episodes; episodes from the level start only" in out
+    assert "win_rate over the last 100 training episodes; episodes from the level start only" in out
     assert "| ddqn | 2 | 0.750 |" in out and "| dqn | 2 | 0.125 |" in out
     assert "P(ddqn > dqn) = 1.00" in out and "P(dqn > ddqn) = 0.00" in out
     report = json.loads(run_main(capsys, exp, "--group-by", "seed", "--json", "--resamples", "500")[1])

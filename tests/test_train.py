@@ -205,6 +205,35 @@ def test_evaluate_records_a_gif(runs, tmp_path, capsys):
     assert result["episodes"] == 1 and 0 < result["mean_max_x_pos"] < 3300
 
 
+def test_saved_evaluations_are_kept_by_epsilon_and_scored_by_compare(runs, tmp_path, capsys):
+    from jax_mario import compare
+
+    run = tmp_path / "dqn-seed1"
+    shutil.copytree(runs["dqn"], run)
+    printed = {}
+    for epsilon, episodes in (("0.02", "2"), ("0", "1"), ("0.02", "3")):  # the second 0.02 replaces the first
+        assert evaluate_main([str(run), "--episodes", episodes, "--epsilon", epsilon, "--json", "--save"]) == 0
+        printed[epsilon] = json.loads(capsys.readouterr().out)
+    saved = json.loads((run / "evaluate.json").read_text())
+    assert saved == {"epsilon 0.02": printed["0.02"], "epsilon 0": printed["0"]}
+    assert saved["epsilon 0.02"]["episodes"] == 3 and saved["epsilon 0"]["stall_steps"] == 8
+    assert compare.main([str(run), "--metric", "eval_max_x", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["epsilon"] == 0.02
+    assert report["groups"]["dqn"]["scores"] == [printed["0.02"]["mean_max_x_pos"]]
+
+
+@pytest.mark.parametrize("argv", [["--random", "--save"], ["PARAMS", "--save"], ["RUN", "--save", "--world", "2"]])
+def test_save_needs_a_run_directory_and_its_level(runs, argv, capsys):
+    argv = [str(runs["dqn"]) if a == "RUN" else str(runs["dqn"] / "params.msgpack") if a == "PARAMS" else a
+            for a in argv]
+    with pytest.raises(SystemExit) as e:
+        evaluate_main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.count("\n") == 1 and "--save" in err
+    assert not (runs["dqn"] / "evaluate.json").exists()
+
+
 def test_random_policy_evaluation(capsys):
     assert evaluate_main(["--random", "--episodes", "2", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
