@@ -91,7 +91,7 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
     start ``episodes`` episodes at ``epsilon``, one greedy episode and as many random ones."""
     from jax_mario.checkpoint import CheckpointError, load_params
     from jax_mario.evaluate import Recorder, evaluate
-    from jax_mario.train import make_environment
+    from jax_mario.components import make_environment
 
     config, env = run.config, make_environment(run.config)
     try:

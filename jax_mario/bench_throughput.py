@@ -66,7 +66,8 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_
     import jax
 
     from jax_mario.frame_replay import FrameReplayBuffer
-    from jax_mario.learner import Batch, create_state, update, update_many
+    from jax_mario.batch import Batch
+    from jax_mario.learner import create_state, update, update_many
     from jax_mario.priority import PrioritizedReplay
     from jax_mario.replay import ReplayBuffer
 
@@ -230,7 +231,8 @@ def bench_train(n: int = 1, kind: str = "threads", train_every: int = 1, steps: 
     from jax_mario.actors import make_actors
     from jax_mario.config import Config
     from jax_mario.learner import update
-    from jax_mario.train import Trainer, make_environment
+    from jax_mario.components import make_environment
+    from jax_mario.train import Trainer
 
     loops = ("overlapped", "sequential")
     config = Config(num_envs=n, actors=kind, train_every=train_every, buffer_size=5000, learning_starts=64,

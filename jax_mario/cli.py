@@ -123,7 +123,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     from jax_mario.checkpoint import load_params
     from jax_mario.evaluate import Recorder, evaluate
-    from jax_mario.train import make_environment
+    from jax_mario.components import make_environment
 
     try:
         # A run's params must be of its config's head; a bare params file says which head it is.

@@ -23,7 +23,7 @@ from collections import deque
 
 import numpy as np
 
-from jax_mario.learner import Batch
+from jax_mario.batch import Batch
 from jax_mario.replay import Ring, _copy_in, check_memory, ring_rows
 
 INDEX_ARRAYS = ("obs_frame", "next_frame")

@@ -18,7 +18,7 @@ Three variants, one formula. :func:`bootstrap_target` picks the next action with
 from __future__ import annotations
 
 import functools
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -26,26 +26,10 @@ import optax
 from flax import struct
 from flax.training import train_state
 
+from jax_mario.batch import Batch
 from jax_mario.networks import init_params, q_network
 
 VARIANTS = ("dqn", "dqn-target", "ddqn")
-
-
-class Batch(NamedTuple):
-    """A batch of transitions (s, a, r, s', done, n): uint8 stacks, int32 actions, float32 rewards and done.
-
-    ``horizon`` is how many rewards ``reward`` sums (n-step returns): the bootstrap is
-    discounted by gamma ** horizon. One-step transitions have horizon 1. ``weight`` holds
-    importance-sampling weights (prioritized replay) for the Huber loss; None is uniform.
-    """
-
-    obs: jax.Array
-    action: jax.Array
-    reward: jax.Array
-    next_obs: jax.Array
-    done: jax.Array
-    horizon: jax.Array
-    weight: jax.Array | None = None
 
 
 class LearnerState(train_state.TrainState):

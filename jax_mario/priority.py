@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jax_mario.learner import Batch
+from jax_mario.batch import Batch
 from jax_mario.sumtree import SumTree
 
 

@@ -19,7 +19,7 @@ from collections import deque
 
 import numpy as np
 
-from jax_mario.learner import Batch
+from jax_mario.batch import Batch
 
 
 def available_memory() -> int | None:

@@ -31,44 +31,19 @@ from tensorboardX import SummaryWriter
 
 from jax_mario import checkpoint, rundir
 from jax_mario.actors import ActorError, make_actors
+from jax_mario.components import make_environment, make_replay
 from jax_mario.config import Config
-from jax_mario.corridor import Corridor
 from jax_mario.devices import acting_device, reserve_acting_device  # noqa: F401 (bin/ and tests import it here)
-from jax_mario.env import make_env
 from jax_mario.exploration import make_schedule, make_stepped_policy
-from jax_mario.learner import Batch, create_state, update, update_many
-from jax_mario.frame_replay import FrameReplayBuffer
+from jax_mario.batch import Batch
+from jax_mario.learner import create_state, update, update_many
 from jax_mario.progress import METRICS, Episode, Progress, all_finite, episode_row, metric_rows
 from jax_mario.progressbar import ProgressBar
-from jax_mario.replay import ReplayBuffer
 from jax_mario.restarts import make_restarts
 
 
 class TrainingError(Exception):
     """Training cannot go on (a non-finite loss); the last good checkpoint is kept."""
-
-
-def make_environment(config: Config, render_mode: str | None = None):
-    """The environment a config names: Mario as the paper plays it, or the CI corridor."""
-    if config.env == "corridor":
-        return Corridor(frame_stack=config.frame_stack, render_mode=render_mode)
-    return make_env(config.world, config.stage, config.actions, config.reward, config.frame_skip,
-                    config.frame_stack, config.stall_steps, render_mode)
-
-
-def make_replay(config: Config, obs_shape: tuple[int, ...]):
-    """The replay buffer a config names; ``auto`` stores frames once above 100,000 transitions."""
-    kind = config.replay
-    if kind == "auto":
-        kind = "frames" if config.buffer_size > 100_000 else "stacks"
-    cls = FrameReplayBuffer if kind == "frames" else ReplayBuffer
-    buffer = cls(config.buffer_size, obs_shape, config.seed, config.n_step, config.gamma)
-    if config.priority == "none":
-        return buffer
-    from jax_mario.priority import PrioritizedReplay
-
-    beta_steps = config.priority_beta_steps or config.total_steps or 1_000_000
-    return PrioritizedReplay(buffer, config.priority_alpha, config.priority_beta, beta_steps, config.priority_eps)
 
 
 def epsilon_at(config: Config, schedule, p: Progress) -> float:

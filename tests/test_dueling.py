@@ -12,7 +12,8 @@ import pytest
 from jax_mario.checkpoint import CheckpointError, load_checkpoint, load_params, save_checkpoint, save_params
 from jax_mario.cli import evaluate_main, train_main
 from jax_mario.config import Config
-from jax_mario.learner import Batch, create_state, update
+from jax_mario.batch import Batch
+from jax_mario.learner import create_state, update
 from jax_mario.networks import QNetwork, combine_streams, head_of, init_params, num_params, q_network
 from jax_mario.replay import ReplayBuffer
 from jax_mario.rundir import write_config

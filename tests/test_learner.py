@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import rlax
 
-from jax_mario.learner import Batch, bootstrap_target, create_state, huber, update
+from jax_mario.batch import Batch
+from jax_mario.learner import bootstrap_target, create_state, huber, update
 from jax_mario.networks import QNetwork, init_params, num_params
 
 ONLINE = jnp.array([[1.0, 5.0, 2.0], [3.0, 0.0, 1.0]])

@@ -18,7 +18,8 @@ from jax_mario.checkpoint import load_params
 from jax_mario.config import Config
 from jax_mario.corridor import BAIT, OPTIMAL_RETURN
 from jax_mario.evaluate import evaluate
-from jax_mario.train import Trainer, make_environment
+from jax_mario.components import make_environment
+from jax_mario.train import Trainer
 
 STEPS = 1000
 

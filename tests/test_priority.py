@@ -12,7 +12,7 @@ from jax_mario.config import Config
 from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.priority import PrioritizedReplay, annealed_beta, importance_weights, stratified_prefix_sums
 from jax_mario.replay import ReplayBuffer
-from jax_mario.train import make_replay
+from jax_mario.components import make_replay
 
 import runs
 
