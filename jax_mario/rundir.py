@@ -120,11 +120,16 @@ def evaluation_key(epsilon: float) -> str:
     return f"epsilon {epsilon:g}"
 
 
+def _evaluations(run_dir: Path) -> tuple[Path, dict]:
+    """evaluate.json's path and its evaluations ({} before the first)."""
+    path = Path(run_dir) / EVALUATIONS
+    return path, json.loads(path.read_text()) if path.exists() else {}
+
+
 def save_evaluation(run_dir: Path, result: dict) -> Path:
     """Add ``result`` (jax_mario.evaluate.evaluate's, with its ``epsilon``) to the run's evaluate.json
     under :func:`evaluation_key`, replacing an older one at that epsilon and keeping the others."""
-    path = Path(run_dir) / EVALUATIONS
-    saved = json.loads(path.read_text()) if path.exists() else {}
+    path, saved = _evaluations(run_dir)
     saved[evaluation_key(result["epsilon"])] = result
     atomic_write(path, json.dumps(saved, indent=1).encode())
     return path
@@ -132,8 +137,7 @@ def save_evaluation(run_dir: Path, result: dict) -> Path:
 
 def read_evaluation(run_dir: Path, epsilon: float) -> dict:
     """The run's saved evaluation at ``epsilon``; ValueError saying how to make one if there is none."""
-    path = Path(run_dir) / EVALUATIONS
-    saved = json.loads(path.read_text()) if path.exists() else {}
+    path, saved = _evaluations(run_dir)
     key = evaluation_key(epsilon)
     if key not in saved:
         has = f"{path} has {', '.join(saved) or 'none'}" if path.exists() else f"no {path}"
