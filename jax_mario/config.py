@@ -13,10 +13,12 @@ from dataclasses import dataclass
 
 from jax_mario.actors import KINDS as ACTOR_KINDS
 from jax_mario.env import ACTION_SETS, REWARDS, STAGES, WORLDS
-from jax_mario.exploration import SCHEDULES
-from jax_mario.learner import VARIANTS
 from jax_mario.restarts import KINDS as RESTARTS, WEIGHTS as RESTART_WEIGHTS
 
+# The learner's variants (jax_mario.learner) and the epsilon schedules (jax_mario.exploration) are
+# named here, where the flags are, so that reading a config loads no JAX.
+VARIANTS = ("dqn", "dqn-target", "ddqn")
+SCHEDULES = ("paper", "linear")
 ENVIRONMENTS = ("mario", "corridor")
 REPLAYS = ("auto", "stacks", "frames")
 LOOPS = ("overlapped", "sequential")

@@ -13,7 +13,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
-SCHEDULES = ("paper", "linear")
+from jax_mario.config import SCHEDULES
 
 
 def paper_epsilon(t: int, start: float = 1.0, end: float = 0.02, decay: float = 0.99) -> float:
