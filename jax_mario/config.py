@@ -92,10 +92,13 @@ class Config:
     restart_cell: int = _opt(32, "frontier restarts: width in x_pos pixels of an archive cell")
     restart_every: int = _opt(8, "frontier restarts: agent steps between save points of an episode")
     restart_weights: str = _opt("count", "frontier restarts: how a cell is drawn: count (Go-Explore: rarely "
-                                "chosen and rarely seen cells) or difficulty (Florensa et al. 2017: cells whose "
-                                "episodes get --restart-reach px further about half the time)", RESTART_WEIGHTS)
+                                "chosen and rarely seen cells), difficulty (Florensa et al. 2017: cells whose "
+                                "episodes get --restart-reach px further about half the time) or failures "
+                                "(Salimans & Chen 2018: cells up to --restart-reach px before where recent "
+                                "from-start episodes died or stalled)", RESTART_WEIGHTS)
     restart_reach: int = _opt(256, "difficulty weights: x_pos pixels past its start cell (or the flag) that make "
-                              "a restarted episode a success")
+                              "a restarted episode a success; failure weights: how far before a failure a "
+                              "cell is drawn for it")
     # -- acting ------------------------------------------------------------------------------------
     num_envs: int = _opt(1, "environments stepped in parallel, each agent step of each one counted (the paper: 1)")
     actors: str = _opt("threads", "how several environments run: threads (nes-py releases the GIL) or one "

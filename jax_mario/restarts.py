@@ -24,6 +24,19 @@ got ``reach`` pixels past the cell's state or took the flag. q_c is the Laplace 
 the success rate, so an untried cell weighs the most (1/4), and cells the agent always or
 never gets past fade alike, without Florensa's hard [0.1, 0.9] window.
 
+With ``weights="failures"`` a cell is chosen for lying just before where episodes from the
+level start fail (die or stall), after the Backward Algorithm of Salimans & Chen (2018,
+"Learning Montezuma's Revenge from a Single Demonstration"), which Go-Explore's
+robustification phase uses: train from the starts where the policy is failing now, so that
+the from-start policy learns to chain them. With ``f_j`` the failures of from-start episodes
+whose furthest x_pos fell in cell j, each decayed by FAILURE_DECAY at every from-start
+episode's end so that the weights follow the walls as the policy passes them,
+
+    W(c) = 1 + sum_j f_j [0 <= j - c <= reach // cell_width]
+
+a failure weighs on the cells up to ``reach`` pixels before it; the 1 keeps every cell
+drawable, so the rest of the level stays in the buffer.
+
 A cell keeps the first state that reached it and then survived ``every`` more agent steps
 (a state already falling into a pit is not worth returning to). It is stored as the
 action path from the level start: the emulator is deterministic, so replaying the path
@@ -42,7 +55,11 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 KINDS = ("none", "frontier")
-WEIGHTS = ("count", "difficulty")
+WEIGHTS = ("count", "difficulty", "failures")
+# Per from-start episode: a failure's weight halves in about 69 of them (some 14,000 agent steps of
+# the flag preset, whose episodes average ~100 steps and half start elsewhere), so the weights
+# forget a wall soon after the policy passes it.
+FAILURE_DECAY = 0.99
 
 
 def cell_weights(chosen: np.ndarray, seen: np.ndarray) -> np.ndarray:
@@ -55,6 +72,14 @@ def difficulty_weights(tried: np.ndarray, won: np.ndarray) -> np.ndarray:
     difficulty, as the Bernoulli variance of a Laplace-smoothed success rate)."""
     q = (np.asarray(won, float) + 1.0) / (np.asarray(tried, float) + 2.0)
     return q * (1.0 - q)
+
+
+def failure_weights(cells, failed_cells, failures, span: int) -> np.ndarray:
+    """W(c) = 1 + sum_j f_j [0 <= j - c <= span] for each cell c of ``cells``, from the failure
+    masses f_j in ``failed_cells`` j (Salimans & Chen 2018's "start where it fails", per cell)."""
+    gap = np.asarray(failed_cells, int)[None, :] - np.asarray(cells, int)[:, None]
+    near = (gap >= 0) & (gap <= span)
+    return 1.0 + near.astype(float) @ np.asarray(failures, float).reshape(-1)
 
 
 @dataclass
@@ -82,15 +107,17 @@ class Stream:
 
 
 class Archive:
-    """Cells keyed by ``x_pos // cell_width``, each reached once and kept."""
+    """Cells keyed by ``x_pos // cell_width``, each reached once and kept, and the decayed
+    failures of from-start episodes by the cell they ended in."""
 
-    def __init__(self, cell_width: int, weights: str = "count"):
+    def __init__(self, cell_width: int, weights: str = "count", reach: int = 256):
         if cell_width < 1:
             raise ValueError(f"invalid cell width {cell_width}: must be >= 1")
         if weights not in WEIGHTS:
             raise ValueError(f"unknown cell weights {weights!r}: valid choices are {', '.join(map(repr, WEIGHTS))}")
-        self.cell_width, self.weights = cell_width, weights
+        self.cell_width, self.weights, self.reach = cell_width, weights, reach
         self.cells: dict[int, Cell] = {}
+        self.failures: dict[int, float] = {}
 
     def cell_of(self, x_pos: int) -> int:
         return int(x_pos) // self.cell_width
@@ -116,12 +143,23 @@ class Archive:
         c.tried += 1
         c.won += int(flag or max_x >= c.x_pos + reach)
 
+    def fail(self, max_x: int, flag: bool) -> None:
+        """Count an ended from-start episode: decay every failure, then add one at the cell of
+        its furthest x_pos unless it took the flag."""
+        self.failures = {j: f * FAILURE_DECAY for j, f in self.failures.items()}
+        if not flag:
+            j = self.cell_of(max_x)
+            self.failures[j] = self.failures.get(j, 0.0) + 1.0
+
     def probabilities(self) -> tuple[list[int], np.ndarray]:
         """The cells in key order and P(c) for each (module docstring)."""
         keys = sorted(self.cells)
         cells = [self.cells[k] for k in keys]
         if self.weights == "difficulty":
             w = difficulty_weights([c.tried for c in cells], [c.won for c in cells])
+        elif self.weights == "failures":
+            failed = sorted(self.failures)
+            w = failure_weights(keys, failed, [self.failures[j] for j in failed], self.reach // self.cell_width)
         else:
             w = cell_weights([c.chosen for c in cells], [c.seen for c in cells])
         return keys, w / w.sum()
@@ -134,12 +172,14 @@ class Archive:
         return cell
 
     def state(self) -> dict:
-        return {"cell_width": self.cell_width, "cells": [[k, asdict(c)] for k, c in sorted(self.cells.items())]}
+        return {"cell_width": self.cell_width, "cells": [[k, asdict(c)] for k, c in sorted(self.cells.items())],
+                "failures": sorted(self.failures.items())}
 
     def load_state(self, state: dict) -> None:
         if state["cell_width"] != self.cell_width:
             raise ValueError(f"archive cells are {state['cell_width']} px wide, the config's {self.cell_width}")
         self.cells = {int(k): Cell(**c) for k, c in state["cells"]}
+        self.failures = {int(j): float(f) for j, f in state.get("failures", [])}  # none in older runs
 
 
 class NoRestarts:
@@ -176,7 +216,7 @@ class FrontierRestarts(NoRestarts):
         if reach < 1:
             raise ValueError(f"invalid reach {reach}: must be >= 1")
         self.prob, self.every, self.reach = prob, every, reach
-        self.archive = Archive(cell_width, weights)
+        self.archive = Archive(cell_width, weights, reach)
         self.streams = [Stream() for _ in range(num_envs)]
         # Its own generator, from the run's seed: the starts do not disturb any other draw.
         self.rng = np.random.default_rng([seed, 0x5EED])
@@ -196,6 +236,8 @@ class FrontierRestarts(NoRestarts):
                 s.pending = None
             if s.start_cell is not None:
                 self.archive.outcome(s.start_cell, s.max_x, flag, self.reach)
+            else:
+                self.archive.fail(s.max_x, flag)
             return
         t = len(actions)
         if t % self.every:
@@ -239,7 +281,8 @@ class FrontierRestarts(NoRestarts):
 def make_restarts(kind: str, num_envs: int, prob: float, cell_width: int, every: int, seed: int,
                   weights: str = "count", reach: int = 256):
     """The restarts a config names: ``none`` (the level start) or ``frontier``, its cells drawn
-    by ``weights`` (``count``: Go-Explore's; ``difficulty``: Florensa et al.'s, with ``reach``)."""
+    by ``weights`` (``count``: Go-Explore's; ``difficulty``: Florensa et al.'s, and ``failures``:
+    Salimans & Chen's, both with ``reach``)."""
     if kind not in KINDS:
         raise ValueError(f"unknown restarts {kind!r}: valid choices are {', '.join(map(repr, KINDS))}")
     if kind == "none":

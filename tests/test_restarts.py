@@ -280,7 +280,7 @@ def test_mario_run_with_restarts_logs_its_starts_and_counts_only_from_start_wins
     (["--restart-prob", "1.5"], "--restart-prob: must be in [0, 1]"),
     (["--restart-cell", "0"], "--restart-cell: must be >= 1"),
     (["--restart-every", "0"], "--restart-every: must be >= 1"),
-    (["--restart-weights", "uniform"], "invalid choice: 'uniform' (choose from 'count', 'difficulty')"),
+    (["--restart-weights", "uniform"], "invalid choice: 'uniform' (choose from 'count', 'difficulty', 'failures')"),
     (["--restart-reach", "0"], "--restart-reach: must be >= 1"),
 ])
 def test_bad_restart_flags_exit_2(tmp_path, capsys, flags, message):
