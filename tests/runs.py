@@ -24,3 +24,15 @@ def rows(run_dir) -> list[dict]:
 def untimed(episodes: list[dict]) -> list[dict]:
     """The rows without their wall-clock columns, which no two runs share."""
     return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in episodes]
+
+
+def resumed_equals_one_go(tmp_path, flags, total: int = 400) -> list[dict]:
+    """Train ``total`` agent steps in one go into tmp_path/one, and half, then a resume to
+    ``total``, into tmp_path/split; assert both give the same episodes and params; the rows."""
+    assert train(tmp_path / "one", *flags, "--total-steps", str(total)) == 0
+    assert train(tmp_path / "split", *flags, "--total-steps", str(total // 2)) == 0
+    assert train_main(["--resume", str(tmp_path / "split"), "--total-steps", str(total), "--no-progress"]) == 0
+    one = rows(tmp_path / "one")
+    assert untimed(one) == untimed(rows(tmp_path / "split"))
+    assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "split" / "params.msgpack").read_bytes()
+    return one

@@ -6,9 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from jax_mario.cli import train_main
 from jax_mario.restarts import FAILURE_DECAY, Archive, FrontierRestarts, failure_weights
-from runs import rows, train, untimed
+from runs import resumed_equals_one_go
 from test_restarts import CORRIDOR, Recorder
 
 
@@ -67,12 +66,7 @@ def test_resume_with_failure_weights_equals_one_go(tmp_path):
     in one go, and the checkpoint's failures are those of the logged from-start episodes."""
     flags = [*CORRIDOR, "--restart-weights", "failures", "--restart-reach", "3", "--num-envs", "2",
              "--episodes", "100000"]
-    assert train(tmp_path / "one", *flags, "--total-steps", "400") == 0
-    assert train(tmp_path / "split", *flags, "--total-steps", "200") == 0
-    assert train_main(["--resume", str(tmp_path / "split"), "--total-steps", "400", "--no-progress"]) == 0
-    one = rows(tmp_path / "one")
-    assert untimed(one) == untimed(rows(tmp_path / "split"))
-    assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "split" / "params.msgpack").read_bytes()
+    one = resumed_equals_one_go(tmp_path, flags)
     expected: dict[int, float] = {}
     for r in (r for r in one if r["restarted"] == "0"):
         expected = {j: f * FAILURE_DECAY for j, f in expected.items()}

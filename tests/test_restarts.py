@@ -6,13 +6,12 @@ import numpy as np
 import pytest
 
 from jax_mario.actors import ThreadActors, make_actors
-from jax_mario.cli import train_main
 from jax_mario.config import Config
 from jax_mario.corridor import Corridor
 from jax_mario.env import make_env
 from jax_mario.restarts import Archive, FrontierRestarts, cell_weights, difficulty_weights, make_restarts
 from jax_mario.train import Trainer
-from runs import rows, train, untimed
+from runs import resumed_equals_one_go, rows, train
 
 # Run right with jumps: survives the first Goomba and gets past x_pos 400 within 60 steps.
 RUN = [4] * 12 + [1] * 4
@@ -248,12 +247,7 @@ CORRIDOR = ["--env", "corridor", "--restarts", "frontier", "--restart-cell", "1"
 @pytest.mark.parametrize("envs", ["1", "2"])
 def test_resume_with_restarts_equals_one_go(tmp_path, envs):
     flags = [*CORRIDOR, "--num-envs", envs, "--replay", "frames", "--n-step", "2"]
-    assert train(tmp_path / "one", *flags, "--total-steps", "400", "--episodes", "100000") == 0
-    assert train(tmp_path / "split", *flags, "--total-steps", "200", "--episodes", "100000") == 0
-    assert train_main(["--resume", str(tmp_path / "split"), "--total-steps", "400", "--no-progress"]) == 0
-    one, split = rows(tmp_path / "one"), rows(tmp_path / "split")
-    assert untimed(one) == untimed(split)
-    assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "split" / "params.msgpack").read_bytes()
+    one = resumed_equals_one_go(tmp_path, [*flags, "--episodes", "100000"])
     restarted = [r for r in one if r["restarted"] == "1"]
     assert restarted and all(int(r["start_x_pos"]) >= 1 for r in restarted)
     assert any(r["restarted"] == "0" for r in one)
@@ -315,12 +309,7 @@ def test_mario_resume_with_every_lever_equals_one_go(tmp_path):
              "--restart-weights", "difficulty", "--restart-reach", "160",
              "--priority", "proportional", "--priority-beta-steps", "400", "--dueling", "--num-envs", "2",
              "--replay", "frames", "--n-step", "2", "--train-every", "8", "--episodes", "100000"]
-    assert train(tmp_path / "one", *flags, "--total-steps", "400") == 0
-    assert train(tmp_path / "split", *flags, "--total-steps", "200") == 0
-    assert train_main(["--resume", str(tmp_path / "split"), "--total-steps", "400", "--no-progress"]) == 0
-    one = rows(tmp_path / "one")
-    assert untimed(one) == untimed(rows(tmp_path / "split"))
-    assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "split" / "params.msgpack").read_bytes()
+    one = resumed_equals_one_go(tmp_path, flags)
     restarted = [r for r in one if r["restarted"] == "1"]
     # Every logged restarted episode ended, so each is one outcome at its start cell: won when
     # it took the flag or got 160 px past the state it began from.
