@@ -3,9 +3,10 @@
 Each run gets one score, from its training episodes that began at the level start only
 (restarted == 0, see jax_mario.episode_stats), or, for the eval_ metrics, from its evaluation
 after training (evaluate.json, written by ``bin/evaluate.py RUN_DIR --save``); runs are
-grouped by a Config field (or the preset) and each group is summarised as rliable does (Agarwal et al. 2021, "Deep RL at the edge of the statistical
-precipice"): the interquartile mean (IQM) with a 95 % percentile bootstrap confidence interval,
-and the probability of improvement of each group over each other one.
+grouped by a Config field (or the preset) and each group is summarised as rliable does
+(Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice"): the interquartile
+mean (IQM) with a 95 % percentile bootstrap confidence interval, and the probability of
+improvement of each group over each other one.
 """
 
 from __future__ import annotations
