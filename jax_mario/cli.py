@@ -12,7 +12,7 @@ from pathlib import Path
 
 from jax_mario import rundir
 from jax_mario.actors import ActorError
-from jax_mario.checkpoint import CheckpointError
+from jax_mario.chunkstore import CheckpointError
 from jax_mario.config import Config, add_config_flags
 from jax_mario.presets import apply_preset, describe, preset_names
 

@@ -136,12 +136,12 @@ class Archive:
         if cell in self.cells:
             self.cells[cell].seen += 1
 
-    def outcome(self, cell: int, max_x: int, flag: bool, reach: int) -> None:
+    def outcome(self, cell: int, max_x: int, flag: bool) -> None:
         """Count an ended episode that started from ``cell``: won if it took the flag or got
-        ``reach`` pixels past the cell's state."""
+        the archive's ``reach`` pixels past the cell's state."""
         c = self.cells[cell]
         c.tried += 1
-        c.won += int(flag or max_x >= c.x_pos + reach)
+        c.won += int(flag or max_x >= c.x_pos + self.reach)
 
     def fail(self, max_x: int, flag: bool) -> None:
         """Count an ended from-start episode: decay every failure, then add one at the cell of
@@ -215,7 +215,7 @@ class FrontierRestarts(NoRestarts):
             raise ValueError(f"invalid save-point interval {every}: must be >= 1")
         if reach < 1:
             raise ValueError(f"invalid reach {reach}: must be >= 1")
-        self.prob, self.every, self.reach = prob, every, reach
+        self.prob, self.every = prob, every
         self.archive = Archive(cell_width, weights, reach)
         self.streams = [Stream() for _ in range(num_envs)]
         # Its own generator, from the run's seed: the starts do not disturb any other draw.
@@ -235,7 +235,7 @@ class FrontierRestarts(NoRestarts):
                 actors.forget(i, s.pending[0])
                 s.pending = None
             if s.start_cell is not None:
-                self.archive.outcome(s.start_cell, s.max_x, flag, self.reach)
+                self.archive.outcome(s.start_cell, s.max_x, flag)
             else:
                 self.archive.fail(s.max_x, flag)
             return

@@ -20,9 +20,7 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
-import jax
-
-from jax_mario.checkpoint import CheckpointError, atomic_write
+from jax_mario.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config
 
 CSV_COLUMNS = ("episode", "agent_steps", "wall_seconds", "reward", "max_x_pos", "end_x_pos", "flag_get", "length",
@@ -36,6 +34,8 @@ def default_run_dir(config: Config, root: str = "runs") -> Path:
 
 
 def device_description() -> str:
+    import jax  # here, so reading a run directory (and the CLI's argument errors) loads no JAX
+
     d = jax.devices()[0]
     return f"{d.platform}:{getattr(d, 'device_kind', d.platform)}"
 

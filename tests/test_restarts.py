@@ -139,18 +139,18 @@ def test_difficulty_weights_by_hand():
     """Florensa et al. (2017)'s intermediate difficulty: q = (won + 1) / (tried + 2), W = q (1 - q)."""
     np.testing.assert_allclose(difficulty_weights([0, 2, 8, 8], [0, 1, 8, 0]),
                                [1 / 4, 1 / 4, 0.9 * 0.1, 0.1 * 0.9])
-    a = Archive(100, "difficulty")
+    a = Archive(100, "difficulty", reach=200)
     a.add(1, [], 100)
     a.add(2, [3], 200)
     for max_x, flag in [(150, False), (299, False), (300, False), (120, True)]:
-        a.outcome(1, max_x, flag, reach=200)  # won: 300 px (100 + 200) or the flag
+        a.outcome(1, max_x, flag)  # won: 300 px (100 + 200) or the flag
     assert (a.cells[1].tried, a.cells[1].won) == (4, 2) and a.cells[1].chosen == 0
     keys, p = a.probabilities()
     # cell 1: q = 3/6, W = 1/4; cell 2, untried: q = 1/2, W = 1/4
     assert keys == [1, 2]
     np.testing.assert_allclose(p, [0.5, 0.5])
     for _ in range(8):
-        a.outcome(2, 200, False, reach=200)  # never gets past: q = 1/10
+        a.outcome(2, 200, False)  # never gets past: q = 1/10
     np.testing.assert_allclose(a.probabilities()[1], np.array([0.25, 0.09]) / 0.34)
     with pytest.raises(ValueError, match="valid choices are 'count', 'difficulty'"):
         Archive(10, "uniform")
