@@ -22,15 +22,13 @@ from jax_mario.bench_runs import LearnError, checkpoint_meta
 from jax_mario.checkpoint import CheckpointError
 from jax_mario.cli import Parser, _fail
 from jax_mario.config import Config
-from jax_mario.episode_stats import first_flag, from_start
-from jax_mario.plot import trailing_mean
-from jax_mario.presets import apply_preset
-from jax_mario.rundir import read_config, read_episodes, read_evaluation
+from jax_mario.episode_stats import by_steps, first_flag, from_start
+from jax_mario.compare_figure import plot_groups, run_curves, shared_settings
+from jax_mario.rundir import read_config, read_episodes, read_evaluation, read_preset
 
 METRICS = ("win_rate", "max_x", "first_flag", "eval_win_rate", "eval_max_x")
 GROUP_FIELDS = tuple(f.name for f in dataclasses.fields(Config)) + ("preset",)
 FORMATS = (".png", ".pdf", ".svg")
-GRID_POINTS = 200
 
 
 def find_runs(paths: list) -> list[Path]:
@@ -53,14 +51,8 @@ def find_runs(paths: list) -> list[Path]:
 def group_name(run_dir: Path, field: str) -> str:
     """str() of the run's Config ``field``, or of config.json's top-level ``preset`` key."""
     if field == "preset":
-        return str(preset_of(run_dir))
+        return str(read_preset(run_dir))
     return str(getattr(read_config(run_dir), field))
-
-
-def preset_of(run_dir: Path) -> str | None:
-    """config.json's top-level ``preset`` key (None for a run without one)."""
-    read_config(run_dir)  # a one-line CheckpointError for a broken config.json
-    return json.loads((Path(run_dir) / "config.json").read_text()).get("preset")
 
 
 def trained_steps(run_dir: Path, episodes: dict) -> int:
@@ -180,74 +172,20 @@ def format_report(report: dict) -> str:
     return "\n".join(lines)
 
 
-def run_curves(episodes: dict, window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(agent steps, reward as a trailing mean over ``window``, win % over the last ``window``),
-    one point per episode from the level start."""
-    start = from_start(episodes)
-    wins = (np.asarray(start["flag_get"], float) != 0).astype(float)
-    return (np.asarray(start["agent_steps"], float), trailing_mean(start["reward"], window),
-            100 * trailing_mean(wins, window))
-
-
-def band(curves: list, resamples: int = 10_000, seed: int = 0) -> tuple:
-    """(grid, [(mean, low, high)] per curve kind) for one group's ``curves`` (run_curves of each run):
-    each interpolated onto a common grid of agent steps up to the shortest run; the line is the mean
-    over runs, the band a 95 % percentile bootstrap over runs of that mean (scipy.stats.bootstrap
-    along the runs axis); low = high = mean for a group of one run."""
-    lo, hi = max(c[0][0] for c in curves), min(c[0][-1] for c in curves)
-    grid = np.linspace(lo, hi, GRID_POINTS) if lo < hi else np.array([hi])
-    out = []
-    for k in (1, 2):
-        y = np.stack([np.interp(grid, c[0], c[k]) for c in curves])
-        mean = y.mean(0)
-        if len(curves) < 2:
-            out.append((mean, mean, mean))
-            continue
-        ci = stats.bootstrap((y,), np.mean, axis=0, vectorized=True, confidence_level=0.95, n_resamples=resamples,
-                             method="percentile", rng=np.random.default_rng(seed), batch=1000)
-        out.append((mean, ci.confidence_interval.low, ci.confidence_interval.high))
-    return grid, out
-
-
-def shared_settings(run_dirs: list, group_by: str) -> str:
-    """The settings every run shares, as a figure says which settings made it: the preset, if
-    one, and the config fields equal in every run that differ from its defaults (the paper's, or
-    the preset's), leaving out the grouping field, the seed and the run directory."""
-    configs = [read_config(d) for d in run_dirs]
-    presets = {preset_of(d) for d in run_dirs}
-    preset = presets.pop() if len(presets) == 1 else None
-    base = Config(**apply_preset(preset, {}))
-    fields = [f.name for f in dataclasses.fields(Config) if f.name not in {group_by, "seed", "run_dir"}]
-    shared = [f"{k}={getattr(configs[0], k)}" for k in fields
-              if all(getattr(c, k) == getattr(configs[0], k) for c in configs) and getattr(configs[0], k) != getattr(base, k)]
-    return ", ".join(([f"preset {preset}"] if preset else []) + shared) or "the paper's settings"
-
-
-def plot_groups(curves: dict, out: Path, window: int, resamples: int = 10_000, seed: int = 0,
-                settings: str = "") -> None:
-    """Figure 1 with a confidence band per group (``curves``: name -> run_curves of each run) into
-    ``out``, captioned with the ``settings`` the runs share."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
-    for name, runs in sorted(curves.items()):
-        grid, kinds = band(runs, resamples, seed)
-        for ax, (mean, low, high) in zip(axes, kinds):
-            (line,) = ax.plot(grid, mean, label=f"{name} ({len(runs)} run{'s' if len(runs) > 1 else ''})")
-            if len(runs) > 1:
-                ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.2)
-    axes[0].set(title=f"Reward, trailing mean over {window} episodes", xlabel="agent steps", ylabel="reward")
-    axes[1].set(title=f"Wins over the last {window} episodes", xlabel="agent steps", ylabel="win %")
-    fig.suptitle(f"Mean over runs, 95 % bootstrap band; window {window}; episodes from the level start only"
-                 + (f"\n{settings}" if settings else ""))
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
+def window_table(windows: dict, every: int, metric: str) -> tuple[dict, list[str]]:
+    """Per group (``windows``: name -> by_steps of each run) the mean over its runs of each window of
+    ``every`` agent steps, up to its shortest run's last window; and those as a Markdown table."""
+    means = {}
+    for name, runs in sorted(windows.items()):
+        y = np.stack([r[:min(map(len, runs))] for r in runs])
+        held = ~np.isnan(y)  # a window no run of the group ended an episode in is None, "-" in the table
+        means[name] = [float(np.nansum(col) / n) if n else None for col, n in zip(y.T, held.sum(0))]
+    width = max(map(len, means.values()))
+    lines = [f"{metric} per {every:,} agent steps, mean over each group's runs", "",
+             "| group |" + "".join(f" to {(k + 1) * every:,} |" for k in range(width)), "|---|" + "---:|" * width]
+    lines += [f"| {name} |" + "".join(f" {'-' if v is None else _fmt(v, metric)} |" for v in m) + " |" * (width - len(m))
+              for name, m in means.items()]
+    return {"every": every, "groups": means}, lines
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -260,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--window", type=int, default=100, help="last W episodes from the start (default 100)")
     parser.add_argument("--eval-epsilon", type=float, default=0.02,
                         help="the saved evaluation the eval_ metrics read (default 0.02, the paper's)")
+    parser.add_argument("--every", type=int, metavar="STEPS", help="also the metric per window of STEPS agent "
+                        "steps of training (win_rate or max_x; from-start episodes ending in it)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", metavar="FILE", help="Figure 1 with a bootstrap band per group (.png/.pdf/.svg)")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
@@ -269,13 +209,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--window must be >= 1")
     if args.resamples < 1:
         parser.error("--resamples must be >= 1")
+    if args.every is not None and (args.every < 1 or args.metric not in ("win_rate", "max_x")):
+        parser.error("--every must be >= 1 and needs --metric win_rate or max_x")
     if args.plot and Path(args.plot).suffix.lower() not in FORMATS:
         parser.error(f"cannot write {args.plot}: valid formats are {', '.join(FORMATS)}")
     try:
         run_dirs = find_runs(args.dirs)
     except ValueError as e:
         parser.error(str(e))
-    groups, curves = {}, {}
+    groups, curves, windows = {}, {}, {}
     for d in run_dirs:
         try:
             name, episodes = group_name(d, args.group_by), read_episodes(d)
@@ -287,10 +229,15 @@ def main(argv: list[str] | None = None) -> int:
             return _fail(f"{d}: {e}")
         groups.setdefault(name, []).append(score)
         curves.setdefault(name, []).append(run_curves(episodes, args.window))
-    report = summarize(groups, args.metric, args.window, args.resamples, args.seed)
+        if args.every:
+            column = {"win_rate": "flag_get", "max_x": "max_x_pos"}[args.metric]
+            windows.setdefault(name, []).append(by_steps(episodes, args.every, column))
+    report, table = summarize(groups, args.metric, args.window, args.resamples, args.seed), []
     if args.metric.startswith("eval_"):
         report["epsilon"] = args.eval_epsilon
-    print(json.dumps(report) if args.json else format_report(report))
+    if args.every:
+        report["windows"], table = window_table(windows, args.every, args.metric)
+    print(json.dumps(report) if args.json else "\n".join([format_report(report)] + ([""] + table if table else [])))
     if args.plot:
         plot_groups(curves, Path(args.plot), args.window, args.resamples, args.seed,
                     shared_settings(run_dirs, args.group_by))

@@ -47,3 +47,20 @@ def first_flag(episodes: dict) -> dict | None:
     i = int(hits[0])
     return {"agent_steps": int(episodes["agent_steps"][i]), "episode": int(episodes["episode"][i]),
             "wall_seconds": float(episodes["wall_seconds"][i])}
+
+
+def by_steps(episodes: dict, every: int, column: str = "max_x_pos") -> np.ndarray:
+    """The mean of ``column`` over the episodes from the level start whose end falls in each window
+    of ``every`` agent steps, (k every, (k + 1) every] for k = 0 .. up to the last episode's; for
+    ``flag_get`` the share of flags. NaN for a window no such episode ended in."""
+    start = from_start(episodes)
+    steps = np.asarray(start["agent_steps"], np.int64)
+    values = np.asarray(start[column], float)
+    if column == "flag_get":
+        values = (values != 0).astype(float)
+    if len(steps) == 0:
+        return np.zeros(0)
+    window = (steps - 1) // every
+    sums = np.bincount(window, values)
+    counts = np.bincount(window)
+    return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)

@@ -67,6 +67,12 @@ def write_config(run_dir: Path, config: Config, preset: str | None = None) -> No
     atomic_write(Path(run_dir) / "config.json", json.dumps(record, indent=2).encode())
 
 
+def read_preset(run_dir: Path) -> str | None:
+    """config.json's top-level ``preset`` key (None for a run without one)."""
+    read_config(run_dir)  # a one-line CheckpointError for a broken config.json
+    return json.loads((Path(run_dir) / "config.json").read_text()).get("preset")
+
+
 def read_config(run_dir: Path) -> Config:
     """The Config a run was started with, from its config.json (its ``preset`` key is only a record)."""
     path = Path(run_dir) / "config.json"

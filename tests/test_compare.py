@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from jax_mario import compare, rundir
+from jax_mario import compare, compare_figure, episode_stats, rundir
 from jax_mario.config import Config
 from jax_mario.presets import apply_preset
 
@@ -50,6 +50,29 @@ def test_win_rate_and_max_x_over_last_window_from_start(tmp_path):
     assert compare.run_score(episodes, "max_x", 3) == (pytest.approx(400.0), False)
     assert compare.run_score(episodes, "win_rate", 100) == (pytest.approx(0.4), False)
     assert compare.run_score(episodes, "max_x", 100) == (pytest.approx(300.0), False)
+
+
+def test_by_steps_means_the_from_start_episodes_ending_in_each_window(tmp_path):
+    episodes = rundir.read_episodes(mixed_run(tmp_path / "r"))
+    # From the start, ending at steps 100, 200, 400, 500, 700 with max_x 100..500, flags 1, 0, 1, 0, 0;
+    # the restarted ones end at 300 and 600.
+    np.testing.assert_allclose(episode_stats.by_steps(episodes, 200), [150, 300, 400, 500])
+    np.testing.assert_allclose(episode_stats.by_steps(episodes, 200, "flag_get"), [0.5, 1, 0, 0])
+    np.testing.assert_allclose(episode_stats.by_steps(episodes, 100), [100, 200, np.nan, 300, 400, np.nan, 500])
+    np.testing.assert_allclose(episode_stats.by_steps(episodes, 1000), [300])
+
+
+def test_every_prints_each_groups_mean_per_window_up_to_its_shortest_run(tmp_path, capsys):
+    mixed_run(tmp_path / "exp" / "a", seed=0)
+    make_run(tmp_path / "exp" / "b", [(150, 0, 700, 0, 0), (450, 0, 900, 0, 0)], seed=1)
+    code, out, _ = run_main(capsys, tmp_path / "exp", "--metric", "max_x", "--every", "200", "--json")
+    # a: 150, 300, 400, 500 per window; b: 700, NaN, 900, three windows: the mean over the runs a window
+    # has, up to b's last
+    assert code == 0 and json.loads(out)["windows"] == {"every": 200, "groups": {"ddqn": [425, 300, 650]}}
+    code, out, _ = run_main(capsys, tmp_path / "exp", "--metric", "max_x", "--every", "200")
+    assert "| group | to 200 | to 400 | to 600 |" in out and "| ddqn | 425.0 | 300.0 | 650.0 |" in out
+    code, out, _ = run_main(capsys, tmp_path / "exp" / "b", "--metric", "max_x", "--every", "200", "--json")
+    assert json.loads(out)["windows"]["groups"] == {"ddqn": [700, None, 900]}  # strict JSON: no NaN
 
 
 def test_json_has_exact_keys_and_scores(tmp_path, capsys):
@@ -207,11 +230,11 @@ def test_group_by_preset_and_run_dirs_given_directly(tmp_path, capsys):
 
 def test_band_of_one_and_two_runs():
     one = [(np.array([100.0, 200.0]), np.array([1.0, 3.0]), np.array([0.0, 50.0]))]
-    grid, [(mean, lo, hi), _] = compare.band(one, resamples=100)
+    grid, [(mean, lo, hi), _] = compare_figure.band(one, resamples=100)
     assert grid[0] == 100 and grid[-1] == 200 and np.array_equal(mean, lo) and np.array_equal(mean, hi)
     assert mean[-1] == pytest.approx(3.0)
     two = one + [(np.array([100.0, 150.0, 300.0]), np.array([3.0, 5.0, 9.0]), np.array([0.0, 0.0, 100.0]))]
-    grid, [(mean, lo, hi), _] = compare.band(two, resamples=200)
+    grid, [(mean, lo, hi), _] = compare_figure.band(two, resamples=200)
     assert grid[-1] == 200  # up to the shortest run
     assert mean[0] == pytest.approx(2.0) and mean[-1] == pytest.approx((3.0 + 5.0 + 4 / 3) / 2)
     assert np.all(lo <= mean + 1e-9) and np.all(mean <= hi + 1e-9)
@@ -230,19 +253,19 @@ def test_plot_writes_png(tmp_path, capsys):
 def test_the_figure_names_the_settings_its_runs_share(tmp_path):
     a = make_run(tmp_path / "ddqn-seed0", [(100, 0, 50, 0, 0)], total_steps=1000)
     b = make_run(tmp_path / "dqn-seed1", [(100, 0, 50, 0, 0)], variant="dqn", seed=1, total_steps=1000)
-    assert compare.shared_settings([a, b], "variant") == "env=corridor, total_steps=1000"
-    assert compare.shared_settings([a, b], "env") == "total_steps=1000"
+    assert compare_figure.shared_settings([a, b], "variant") == "env=corridor, total_steps=1000"
+    assert compare_figure.shared_settings([a, b], "env") == "total_steps=1000"
     # A preset run: its preset's values are not repeated, only what differs from them.
     c = make_run(tmp_path / "dqn-seed2", [(100, 0, 50, 0, 0)], variant="dqn", seed=2)
     rundir.write_config(c, Config(**apply_preset("flag", {"n_step": 5}), variant="dqn", seed=2, env="corridor"),
                         preset="flag")
-    assert compare.shared_settings([c], "variant") == "preset flag, env=corridor, n_step=5"
-    assert compare.shared_settings([a, c], "variant") == "env=corridor"
+    assert compare_figure.shared_settings([c], "variant") == "preset flag, env=corridor, n_step=5"
+    assert compare_figure.shared_settings([a, c], "variant") == "env=corridor"
 
 
 @pytest.mark.parametrize("argv", [
     ["--group-by", "colour"], ["--window", "0"], ["--resamples", "0"], ["--metric", "reward"],
-    ["--plot", "out.txt"], ["MISSING"], ["EMPTY"],
+    ["--plot", "out.txt"], ["MISSING"], ["EMPTY"], ["--every", "0"], ["--metric", "first_flag", "--every", "10"],
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, argv):
     run = wins_run(tmp_path / "run", [1])

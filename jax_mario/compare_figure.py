@@ -1,0 +1,90 @@
+"""Figure 1 over groups of runs: a line per group, the mean over its runs, with a 95 % bootstrap
+band over runs (bin/compare.py --plot), captioned with the settings the runs share. Episodes from
+the level start only, as every figure the project reports (jax_mario.episode_stats).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from jax_mario.config import Config
+from jax_mario.episode_stats import from_start
+from jax_mario.plot import trailing_mean
+from jax_mario.presets import apply_preset
+from jax_mario.rundir import read_config, read_preset
+
+GRID_POINTS = 200
+
+
+def run_curves(episodes: dict, window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(agent steps, reward as a trailing mean over ``window``, win % over the last ``window``),
+    one point per episode from the level start."""
+    start = from_start(episodes)
+    wins = (np.asarray(start["flag_get"], float) != 0).astype(float)
+    return (np.asarray(start["agent_steps"], float), trailing_mean(start["reward"], window),
+            100 * trailing_mean(wins, window))
+
+
+def band(curves: list, resamples: int = 10_000, seed: int = 0) -> tuple:
+    """(grid, [(mean, low, high)] per curve kind) for one group's ``curves`` (run_curves of each run):
+    each interpolated onto a common grid of agent steps up to the shortest run; the line is the mean
+    over runs, the band a 95 % percentile bootstrap over runs of that mean (scipy.stats.bootstrap
+    along the runs axis); low = high = mean for a group of one run."""
+    lo, hi = max(c[0][0] for c in curves), min(c[0][-1] for c in curves)
+    grid = np.linspace(lo, hi, GRID_POINTS) if lo < hi else np.array([hi])
+    out = []
+    for k in (1, 2):
+        y = np.stack([np.interp(grid, c[0], c[k]) for c in curves])
+        mean = y.mean(0)
+        if len(curves) < 2:
+            out.append((mean, mean, mean))
+            continue
+        ci = stats.bootstrap((y,), np.mean, axis=0, vectorized=True, confidence_level=0.95, n_resamples=resamples,
+                             method="percentile", rng=np.random.default_rng(seed), batch=1000)
+        out.append((mean, ci.confidence_interval.low, ci.confidence_interval.high))
+    return grid, out
+
+
+def shared_settings(run_dirs: list, group_by: str) -> str:
+    """The settings every run shares, as a figure says which settings made it: the preset, if
+    one, and the config fields equal in every run that differ from its defaults (the paper's, or
+    the preset's), leaving out the grouping field, the seed and the run directory."""
+    configs = [read_config(d) for d in run_dirs]
+    presets = {read_preset(d) for d in run_dirs}
+    preset = presets.pop() if len(presets) == 1 else None
+    base = Config(**apply_preset(preset, {}))
+    fields = [f.name for f in dataclasses.fields(Config) if f.name not in {group_by, "seed", "run_dir"}]
+    shared = [f"{k}={getattr(configs[0], k)}" for k in fields
+              if all(getattr(c, k) == getattr(configs[0], k) for c in configs) and getattr(configs[0], k) != getattr(base, k)]
+    return ", ".join(([f"preset {preset}"] if preset else []) + shared) or "the paper's settings"
+
+
+def plot_groups(curves: dict, out: Path, window: int, resamples: int = 10_000, seed: int = 0,
+                settings: str = "") -> None:
+    """Figure 1 with a confidence band per group (``curves``: name -> run_curves of each run) into
+    ``out``, captioned with the ``settings`` the runs share."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
+    for name, runs in sorted(curves.items()):
+        grid, kinds = band(runs, resamples, seed)
+        for ax, (mean, low, high) in zip(axes, kinds):
+            (line,) = ax.plot(grid, mean, label=f"{name} ({len(runs)} run{'s' if len(runs) > 1 else ''})")
+            if len(runs) > 1:
+                ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.2)
+    axes[0].set(title=f"Reward, trailing mean over {window} episodes", xlabel="agent steps", ylabel="reward")
+    axes[1].set(title=f"Wins over the last {window} episodes", xlabel="agent steps", ylabel="win %")
+    fig.suptitle(f"Mean over runs, 95 % bootstrap band; window {window}; episodes from the level start only"
+                 + (f"\n{settings}" if settings else ""))
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
