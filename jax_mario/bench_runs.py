@@ -96,7 +96,7 @@ def plan_run(seed: int, run_dir: Path, config: Config, derived=()) -> SeedRun:
         raise LearnError(f"{run_dir} holds a run without a checkpoint (stopped before its first one?): "
                          "delete it, or pass another --run-root")
     steps, total = int(meta["step"]), config.total_steps
-    config = stored.replace(run_dir=str(run_dir), total_steps=total)
+    config = stored.continued(run_dir=str(run_dir), total_steps=total)
     # Training stops at the first multiple of num_envs at or past the budget.
     if steps >= total + config.num_envs:
         raise LearnError(f"{run_dir} holds a run trained for {steps} agent steps, past --total-steps {total}: "

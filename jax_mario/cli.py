@@ -56,7 +56,7 @@ def train_main(argv: list[str] | None = None) -> int:
                 flags = ", ".join("--" + e.replace("_", "-") for e in extra)
                 parser.error(f"with --resume only --total-steps and --episodes may be given, not {flags}")
             run_dir = Path(resume)
-            config = rundir.read_config(run_dir).replace(run_dir=str(run_dir), **args)
+            config = rundir.read_config(run_dir).continued(run_dir=str(run_dir), **args)
         else:
             config = Config(**apply_preset(preset, args))
             run_dir = Path(config.run_dir) if config.run_dir else rundir.default_run_dir(config)

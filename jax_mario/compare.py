@@ -183,7 +183,8 @@ def window_table(windows: dict, every: int, metric: str) -> tuple[dict, list[str
     width = max(map(len, means.values()))
     lines = [f"{metric} per {every:,} agent steps, mean over each group's runs", "",
              "| group |" + "".join(f" to {(k + 1) * every:,} |" for k in range(width)), "|---|" + "---:|" * width]
-    lines += [f"| {name} |" + "".join(f" {'-' if v is None else _fmt(v, metric)} |" for v in m) + " |" * (width - len(m))
+    cell = lambda v: "-" if v is None else _fmt(v, metric)  # noqa: E731
+    lines += [f"| {name} |" + "".join(f" {cell(v)} |" for v in m) + " |" * (width - len(m))
               for name, m in means.items()]
     return {"every": every, "groups": means}, lines
 

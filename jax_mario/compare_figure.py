@@ -58,8 +58,9 @@ def shared_settings(run_dirs: list, group_by: str) -> str:
     preset = presets.pop() if len(presets) == 1 else None
     base = Config(**apply_preset(preset, {}))
     fields = [f.name for f in dataclasses.fields(Config) if f.name not in {group_by, "seed", "run_dir"}]
-    shared = [f"{k}={getattr(configs[0], k)}" for k in fields
-              if all(getattr(c, k) == getattr(configs[0], k) for c in configs) and getattr(configs[0], k) != getattr(base, k)]
+    first = configs[0]
+    shared = [f"{k}={getattr(first, k)}" for k in fields
+              if all(getattr(c, k) == getattr(first, k) for c in configs) and getattr(first, k) != getattr(base, k)]
     return ", ".join(([f"preset {preset}"] if preset else []) + shared) or "the paper's settings"
 
 

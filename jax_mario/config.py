@@ -83,7 +83,7 @@ class Config:
     priority_beta: float = _opt(0.4, "prioritized replay: initial importance-sampling exponent, annealed "
                                 "linearly to 1 over --priority-beta-steps")
     priority_beta_steps: int | None = _opt(None, "agent steps over which beta reaches 1 (default: --total-steps, "
-                                           "or 1,000,000 without one)", type=int)
+                                           "the first of a run continued to more; 1,000,000 without one)", type=int)
     priority_eps: float = _opt(1e-6, "prioritized replay: added to |TD error| so no transition has priority 0")
     restarts: str = _opt("none", "episode starts: none (the level start, the paper) or frontier (with "
                          "--restart-prob, from a cell of an archive of states reached before, Go-Explore's "
@@ -152,6 +152,17 @@ class Config:
 
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
+
+    def continued(self, **changes) -> "Config":
+        """This run's config, to go on from its checkpoint with ``changes`` (a larger --total-steps).
+
+        A new budget does not move a schedule the run is following: prioritized replay's beta
+        keeps annealing over the budget the run began with (priority_beta_steps, when left to
+        default to --total-steps, is pinned to it), as epsilon keeps its epsilon_steps."""
+        total = changes.get("total_steps", self.total_steps)
+        if self.priority_beta_steps is None and self.total_steps is not None and total != self.total_steps:
+            changes = {"priority_beta_steps": self.total_steps, **changes}
+        return self.replace(**changes)
 
     def __str__(self) -> str:
         return json.dumps(self.to_dict(), indent=2)

@@ -312,7 +312,7 @@ def test_make_replay_wraps_only_when_asked():
 @pytest.mark.parametrize("replay,k", [("stacks", 1), ("frames", 2)])
 def test_prioritized_resume_equals_one_go(tmp_path, replay, k):
     """N steps + resume + N steps = 2N steps bit for bit on the corridor. beta's horizon is given: by
-    default it is --total-steps, which a resume with a larger budget changes."""
+    default it is the run's first --total-steps, N for the split run and 2N for the one go."""
     one, split = tmp_path / "one", tmp_path / "split"
     flags = ("--env", "corridor", "--priority", "proportional", "--priority-beta-steps", "400", "--n-step", "2",
              "--replay", replay, "--updates-per-call", str(k), "--checkpoint-every", "1000")
@@ -328,6 +328,27 @@ def test_prioritized_resume_equals_one_go(tmp_path, replay, k):
     entry = manifest["arrays"]["replay_priority_leaves"]
     leaves = read_array(split / "checkpoint" / "chunks", "replay_priority_leaves", entry)
     assert (leaves[:240] > 0).all() and len(np.unique(leaves[:240])) > 50
+
+
+def test_a_larger_budget_keeps_betas_annealing_over_the_first():
+    """Config.continued: beta's horizon, when it defaults to --total-steps, stays the first budget."""
+    c = Config(priority="proportional", total_steps=100)
+    assert c.continued(total_steps=200).priority_beta_steps == 100
+    assert c.continued(total_steps=100).priority_beta_steps is None  # a killed run resumed: nothing moves
+    assert c.replace(priority_beta_steps=77).continued(total_steps=200).priority_beta_steps == 77
+    assert c.replace(total_steps=None).continued(total_steps=200).priority_beta_steps is None
+
+
+def test_a_run_resumed_to_a_larger_budget_anneals_beta_as_it_began(tmp_path):
+    """120 steps, then a resume to 240, = 240 steps in one go with beta over 120 steps: the resume
+    did not stretch beta's schedule to the new budget (train.py --resume, bench.py learn)."""
+    one, split = tmp_path / "one", tmp_path / "split"
+    flags = ("--env", "corridor", "--priority", "proportional", "--n-step", "2", "--checkpoint-every", "1000")
+    assert runs.train(one, "--total-steps", "240", "--priority-beta-steps", "120", *flags) == 0
+    assert runs.train(split, "--total-steps", "120", *flags) == 0
+    assert train_main(["--resume", str(split), "--total-steps", "240", "--no-progress"]) == 0
+    assert runs.untimed(runs.rows(one)) == runs.untimed(runs.rows(split))
+    assert (one / "params.msgpack").read_bytes() == (split / "params.msgpack").read_bytes()
 
 
 @pytest.mark.parametrize("argv,names", [
