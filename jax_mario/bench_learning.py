@@ -11,6 +11,7 @@ the level start; evaluation always plays from the level start (``evaluate`` rese
 
 from __future__ import annotations
 
+import contextlib
 import time
 from pathlib import Path
 
@@ -93,25 +94,25 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
     from jax_mario.evaluate import Recorder, evaluate
     from jax_mario.components import make_environment
 
-    config, env = run.config, make_environment(run.config)
-    try:
-        log = rundir.read_episodes(run.run_dir)
-        # The config's head: dueling params evaluate with the dueling network, and a mismatch is an error.
-        params = load_params(run.run_dir / "params.msgpack", int(env.action_space.n), dueling=config.dueling)
-    except CheckpointError as e:
-        raise LearnError(str(e)) from None
-    from_start, restarted = episode_stats.flag_counts(log)
-    progress(f"seed {run.seed}: {episodes} episodes at epsilon {epsilon}")
-    trained = evaluate(env, params, episodes, epsilon, config.seed, progress=progress)
-    recorder = Recorder(record) if record else None
-    try:
-        greedy_env = make_environment(config, render_mode="rgb_array") if record else env
+    config = run.config
+    with contextlib.ExitStack() as emulators:  # closed at the end: a bench of many seeds does not pile them up
+        env = emulators.enter_context(contextlib.closing(make_environment(config)))
+        try:
+            log = rundir.read_episodes(run.run_dir)
+            # The config's head: dueling params evaluate with the dueling network, and a mismatch is an error.
+            params = load_params(run.run_dir / "params.msgpack", int(env.action_space.n), dueling=config.dueling)
+        except CheckpointError as e:
+            raise LearnError(str(e)) from None
+        progress(f"seed {run.seed}: {episodes} episodes at epsilon {epsilon}")
+        trained = evaluate(env, params, episodes, epsilon, config.seed, progress=progress)
+        greedy_env, recorder = env, None
+        if record:
+            greedy_env = emulators.enter_context(contextlib.closing(make_environment(config, render_mode="rgb_array")))
+            recorder = emulators.enter_context(contextlib.closing(Recorder(record)))
         greedy = evaluate(greedy_env, params, 1, GREEDY_EPSILON, config.seed, recorder, progress=progress)
-    finally:
-        if recorder is not None:
-            recorder.close()
-    progress(f"seed {run.seed}: the random policy, {episodes} episodes")
-    random = evaluate(env, None, episodes, seed=config.seed, progress=progress)
+        progress(f"seed {run.seed}: the random policy, {episodes} episodes")
+        random = evaluate(env, None, episodes, seed=config.seed, progress=progress)
+    from_start, restarted = episode_stats.flag_counts(log)
     steps, seconds = trained_so_far(run.run_dir)
     return {
         "seed": run.seed, "run_dir": str(run.run_dir), "status": run.status,

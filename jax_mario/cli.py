@@ -151,6 +151,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     try:
         result = evaluate(env, params, args.episodes, args.epsilon, args.seed, recorder, progress=log, trace=trace)
     finally:
+        env.close()
         if recorder is not None:
             recorder.close()
     if trace is not None:

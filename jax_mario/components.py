@@ -3,16 +3,12 @@ benchmarks alike: its environment and its replay buffer (host-side: no JAX here)
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
+from jax_mario.config import Config
 from jax_mario.corridor import Corridor
 from jax_mario.env import make_env
 from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.priority import PrioritizedReplay
 from jax_mario.replay import ReplayBuffer
-
-if TYPE_CHECKING:  # the config module imports the learner's JAX for its choices
-    from jax_mario.config import Config
 
 
 def make_environment(config: Config, render_mode: str | None = None):
@@ -32,5 +28,5 @@ def make_replay(config: Config, obs_shape: tuple[int, ...]):
     buffer = cls(config.buffer_size, obs_shape, config.seed, config.n_step, config.gamma)
     if config.priority == "none":
         return buffer
-    beta_steps = config.priority_beta_steps or config.total_steps or 1_000_000
-    return PrioritizedReplay(buffer, config.priority_alpha, config.priority_beta, beta_steps, config.priority_eps)
+    return PrioritizedReplay(buffer, config.priority_alpha, config.priority_beta, config.beta_steps,
+                             config.priority_eps)

@@ -153,15 +153,21 @@ class Config:
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
 
+    @property
+    def beta_steps(self) -> int:
+        """Agent steps over which prioritized replay's beta reaches 1: --priority-beta-steps, else
+        --total-steps, else 1,000,000."""
+        return self.priority_beta_steps or self.total_steps or 1_000_000
+
     def continued(self, **changes) -> "Config":
         """This run's config, to go on from its checkpoint with ``changes`` (a larger --total-steps).
 
         A new budget does not move a schedule the run is following: prioritized replay's beta
-        keeps annealing over the budget the run began with (priority_beta_steps, when left to
-        default to --total-steps, is pinned to it), as epsilon keeps its epsilon_steps."""
-        total = changes.get("total_steps", self.total_steps)
-        if self.priority_beta_steps is None and self.total_steps is not None and total != self.total_steps:
-            changes = {"priority_beta_steps": self.total_steps, **changes}
+        keeps annealing over the horizon the run began with (priority_beta_steps, when left to
+        its default, is pinned to it), as epsilon keeps its epsilon_steps."""
+        moved = changes.get("total_steps", self.total_steps) != self.total_steps
+        if self.priority != "none" and self.priority_beta_steps is None and moved:
+            changes = {"priority_beta_steps": self.beta_steps, **changes}
         return self.replace(**changes)
 
     def __str__(self) -> str:

@@ -112,6 +112,13 @@ def finished(config: Config, meta: dict | None) -> bool:
     return episodes >= config.episodes or (config.total_steps is not None and steps >= config.total_steps)
 
 
+def resumed_config(trial: Trial) -> Config:
+    """The config a trial goes on with from its checkpoint: its stored one with this grid's budget
+    (Config.continued: a larger budget does not move the schedules the run follows)."""
+    stored = rundir.read_config(Path(trial.config.run_dir))
+    return stored.continued(**{k: getattr(trial.config, k) for k in ("run_dir", *BUDGET)})
+
+
 def status(trial: Trial) -> str:
     """``done``, ``continue`` (a checkpoint short of the budget) or ``new`` (no checkpoint yet).
 

@@ -20,8 +20,6 @@ import jax
 import jax.numpy as jnp
 
 OBS_SHAPE = (4, 84, 84)
-# The dueling layers have names of their own: a params pytree then says which head it is.
-DUELING_LAYERS = ("value_hidden", "value", "advantage_hidden", "advantage")
 
 
 def combine_streams(value: jax.Array, advantage: jax.Array) -> jax.Array:
@@ -37,7 +35,9 @@ class QNetwork(nn.Module):
     """Q-values (N, num_actions) of uint8 frame stacks (N, 4, 84, 84), scaled to [0, 1] inside.
 
     ``dueling=False`` is the paper's head (params Conv_0-2, Dense_0, Dense_1); ``dueling=True``
-    the head of Wang et al. (2016), equation (9) (Conv_0-2 and :data:`DUELING_LAYERS`).
+    the head of Wang et al. (2016), equation (9) (Conv_0-2, value_hidden, value, advantage_hidden,
+    advantage). The dueling layers have names of their own, so a params pytree says which head it
+    is (:func:`head_of`).
     """
 
     num_actions: int

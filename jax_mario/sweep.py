@@ -54,8 +54,9 @@ def run_trial(trial: Trial) -> dict:
         with open(run_dir / "train.log", "a") as log, contextlib.redirect_stdout(log), \
                 contextlib.redirect_stderr(log):
             print(f"-- attempt {attempt}, pid {os.getpid()} on {socket.gethostname()}: {state}", flush=True)
-            trainer = Trainer(trial.config, run_dir, resume=state == "continue", progress_bar=False,
-                              preset=trial.preset)
+            resume = state == "continue"
+            trainer = Trainer(grid.resumed_config(trial) if resume else trial.config, run_dir, resume=resume,
+                              progress_bar=False, preset=trial.preset)
             code = trainer.run()
         after = grid.status(trial)
         grid.write_trial(run_dir, attempt=attempt, pid=os.getpid(), host=socket.gethostname(), state=after)

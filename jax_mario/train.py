@@ -42,10 +42,6 @@ from jax_mario.progressbar import ProgressBar
 from jax_mario.restarts import make_restarts
 
 
-class TrainingError(Exception):
-    """Training cannot go on (a non-finite loss); the last good checkpoint is kept."""
-
-
 def epsilon_at(config: Config, schedule, p: Progress) -> float:
     """The paper's schedule counts learning updates; the linear one counts agent steps."""
     return schedule(p.updates if config.epsilon_schedule == "paper" else p.steps)
@@ -259,7 +255,7 @@ class Trainer:
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         self._t0, self._wall0 = time.perf_counter(), p.wall
         bar = ProgressBar(c.total_steps, c.episodes, p, self.progress_bar)
-        failure = None
+        failure, saved = None, None
         try:
             while self._budget_left() and self.stop_signal is None and not self._nonfinite:
                 before = p.steps
@@ -271,8 +267,9 @@ class Trainer:
                     break
                 if p.steps // c.checkpoint_every > before // c.checkpoint_every:
                     self.save()
+                    saved = p.steps
                 bar.update(p, epsilon_at(c, self.schedule, p))
-            if not self._nonfinite:
+            if not self._nonfinite and saved != p.steps:  # not twice when the interval divides the budget
                 self.save()
             if self._nonfinite:
                 print(f"error: the loss became NaN or infinite by agent step {p.steps}; stopped. The last good "

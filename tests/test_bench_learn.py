@@ -9,7 +9,7 @@ import pytest
 
 from jax_mario.bench import main as bench_main
 from jax_mario.bench_runs import parse_seeds
-from tests.runs import rows
+from runs import rows
 
 TINY = ["learn", "--env", "corridor", "--seeds", "0", "--eval-episodes", "2", "--buffer-size", "300",
         "--learning-starts", "60", "--no-progress", "--json"]

@@ -16,7 +16,7 @@ import pytest
 
 from jax_mario.checkpoint import load_params
 from jax_mario.config import Config
-from jax_mario.corridor import BAIT, OPTIMAL_RETURN
+from jax_mario.corridor import ACTIONS, BAIT, OPTIMAL_RETURN
 from jax_mario.evaluate import evaluate
 from jax_mario.components import make_environment
 from jax_mario.train import Trainer
@@ -35,9 +35,22 @@ def random_return():
     return evaluate(make_environment(Config(env="corridor")), None, episodes=300, seed=0)["mean_reward"]
 
 
+def play(action: int) -> float:
+    """The return of always taking ``action`` on the corridor."""
+    env, total, done = make_environment(Config(env="corridor")), 0.0, False
+    env.reset(seed=0)
+    while not done:
+        _, reward, terminated, truncated, _ = env.step(action)
+        total, done = total + reward, terminated or truncated
+    return total
+
+
 def test_the_corridor_defeats_random_and_myopic_play(random_return):
-    assert random_return < 0.5 * OPTIMAL_RETURN
-    assert BAIT < 0.5 * OPTIMAL_RETURN
+    """Always right is optimal (1), always left (myopic: the bait one move away) scores 0.1, and a
+    random walk about 1/5 + 4/5 * 0.1 = 0.28 (corridor.py's docstring; 300 episodes, ~0.02 standard
+    error): a test that passes at 0.9 of the optimum learned more than either."""
+    assert (play(ACTIONS.index("right")), play(ACTIONS.index("left"))) == (OPTIMAL_RETURN, BAIT)
+    assert abs(random_return - 0.28) < 0.08 and random_return < 0.5 * OPTIMAL_RETURN
 
 
 @pytest.mark.parametrize("variant", ["dqn", "dqn-target", "ddqn"])

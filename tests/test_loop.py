@@ -208,3 +208,18 @@ def test_progress_reads_the_single_environment_layout_of_older_checkpoints():
     res = bench_learner(calls=2, k=2, progress=lambda m: None, big=0)  # no 1,000,000-transition buffer here
     shares = [res[f"{kind}_{name}"] for kind in ("sample_share", "prioritized_share") for name in ("stacks", "frames")]
     assert res["ratio"] == max(shares) and 0 < res["ratio"] < 1
+
+
+def test_the_last_checkpoint_is_written_once_when_the_interval_divides_the_budget(tmp_path):
+    class Counting(Trainer):
+        def save(self):
+            super().save()
+            saves.append(self.p.steps)
+
+    saves = []
+    config = Config(env="corridor", buffer_size=300, learning_starts=10**6, total_steps=200, checkpoint_every=100)
+    assert Counting(config, tmp_path / "even", progress_bar=False).run() == 0
+    assert saves == [100, 200]
+    saves.clear()
+    assert Counting(config.replace(total_steps=250), tmp_path / "odd", progress_bar=False).run() == 0
+    assert saves == [100, 200, 250]

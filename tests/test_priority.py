@@ -336,7 +336,8 @@ def test_a_larger_budget_keeps_betas_annealing_over_the_first():
     assert c.continued(total_steps=200).priority_beta_steps == 100
     assert c.continued(total_steps=100).priority_beta_steps is None  # a killed run resumed: nothing moves
     assert c.replace(priority_beta_steps=77).continued(total_steps=200).priority_beta_steps == 77
-    assert c.replace(total_steps=None).continued(total_steps=200).priority_beta_steps is None
+    assert c.replace(total_steps=None).continued(total_steps=200).priority_beta_steps == 1_000_000
+    assert c.replace(priority="none").continued(total_steps=200).priority_beta_steps is None  # no beta to keep
 
 
 def test_a_run_resumed_to_a_larger_budget_anneals_beta_as_it_began(tmp_path):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from jax_mario import grid
+from jax_mario import grid, rundir
 from jax_mario.bench_runs import LearnError, checkpoint_meta
 from jax_mario.cli import train_main
 from jax_mario.grid import SweepError
@@ -178,6 +178,16 @@ def test_status_new_continue_done(tmp_path, reference):
     other = trial.config.replace(run_dir=str(ref), lr=0.1)
     with pytest.raises(SweepError, match="another config.*lr"):
         grid.status(trial.__class__(trial.name, other, None))
+
+
+def test_a_trial_continued_to_a_larger_budget_keeps_its_beta_schedule(tmp_path):
+    """The stored config, the grid's budget, beta's horizon pinned to the first (Config.continued)."""
+    trial = grid.make_grid(tmp_path, ["ddqn"], [0], {"env": "corridor", "priority": "proportional",
+                                                     "total_steps": 200}, None)[0]
+    Path(trial.config.run_dir).mkdir()
+    rundir.write_config(Path(trial.config.run_dir), trial.config)
+    more = grid.resumed_config(trial.__class__(trial.name, trial.config.replace(total_steps=400), None))
+    assert (more.total_steps, more.priority_beta_steps, more.run_dir) == (400, 200, trial.config.run_dir)
 
 
 def test_resources_the_cluster_lacks_fail_at_once():
