@@ -1,6 +1,6 @@
 #!/usr/bin/env python
 """IQM, bootstrap confidence intervals and probability of improvement over runs:
-`python bin/compare.py DIR... [--group-by FIELD] [--metric M] [--every STEPS]` (see --help)."""
+`python bin/compare.py DIR... [--group-by FIELD] [--metric M] [--every STEPS] [--passed X,...]` (see --help)."""
 
 import sys
 

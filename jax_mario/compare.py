@@ -22,7 +22,7 @@ from jax_mario.bench_runs import LearnError, checkpoint_meta
 from jax_mario.checkpoint import CheckpointError
 from jax_mario.cli import Parser, _fail
 from jax_mario.config import Config
-from jax_mario.episode_stats import by_steps, first_flag, from_start
+from jax_mario.episode_stats import by_steps, first_flag, from_start, passed
 from jax_mario.compare_figure import plot_groups, run_curves, shared_settings
 from jax_mario.rundir import read_config, read_episodes, read_evaluation, read_preset
 
@@ -172,6 +172,27 @@ def format_report(report: dict) -> str:
     return "\n".join(lines)
 
 
+def passed_table(shares: dict, xs: list, window: int) -> tuple[dict, list[str]]:
+    """Per group (``shares``: name -> episode_stats.passed of each run) the mean over its runs of
+    the share past each x_pos of ``xs``; and those as a Markdown table."""
+    means = {name: np.mean(runs, axis=0).tolist() for name, runs in sorted(shares.items())}
+    lines = [f"share of the last {window} from-start training episodes past each x_pos, mean over each "
+             "group's runs", "", "| group |" + "".join(f" past {x:,} |" for x in xs), "|---|" + "---:|" * len(xs)]
+    lines += [f"| {name} |" + "".join(f" {v:.2f} |" for v in m) for name, m in means.items()]
+    return {"window": window, "x_pos": list(xs), "groups": means}, lines
+
+
+def parse_positions(text: str) -> list[int]:
+    """'300,720,1150' -> [300, 720, 1150]: x_pos values >= 0, increasing; ValueError otherwise."""
+    try:
+        xs = [int(t) for t in text.split(",")]
+    except ValueError:
+        xs = []
+    if not xs or min(xs) < 0 or xs != sorted(set(xs)):
+        raise ValueError(f"invalid --passed {text!r}: give increasing x_pos values >= 0, such as 300,720,1150")
+    return xs
+
+
 def window_table(windows: dict, every: int, metric: str) -> tuple[dict, list[str]]:
     """Per group (``windows``: name -> by_steps of each run) the mean over its runs of each window of
     ``every`` agent steps, up to its shortest run's last window; and those as a Markdown table."""
@@ -201,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="the saved evaluation the eval_ metrics read (default 0.02, the paper's)")
     parser.add_argument("--every", type=int, metavar="STEPS", help="also the metric per window of STEPS agent "
                         "steps of training (win_rate or max_x; from-start episodes ending in it)")
+    parser.add_argument("--passed", metavar="X1,X2,...", help="also the share of the last W from-start "
+                        "episodes whose max x_pos went past each X (where the win rate is lost)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", metavar="FILE", help="Figure 1 with a bootstrap band per group (.png/.pdf/.svg)")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
@@ -212,13 +235,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--resamples must be >= 1")
     if args.every is not None and (args.every < 1 or args.metric not in ("win_rate", "max_x")):
         parser.error("--every must be >= 1 and needs --metric win_rate or max_x")
+    try:
+        xs = parse_positions(args.passed) if args.passed is not None else None
+    except ValueError as e:
+        parser.error(str(e))
     if args.plot and Path(args.plot).suffix.lower() not in FORMATS:
         parser.error(f"cannot write {args.plot}: valid formats are {', '.join(FORMATS)}")
     try:
         run_dirs = find_runs(args.dirs)
     except ValueError as e:
         parser.error(str(e))
-    groups, curves, windows = {}, {}, {}
+    groups, curves, windows, shares = {}, {}, {}, {}
     for d in run_dirs:
         try:
             name, episodes = group_name(d, args.group_by), read_episodes(d)
@@ -233,12 +260,18 @@ def main(argv: list[str] | None = None) -> int:
         if args.every:
             column = {"win_rate": "flag_get", "max_x": "max_x_pos"}[args.metric]
             windows.setdefault(name, []).append(by_steps(episodes, args.every, column))
+        if xs:
+            shares.setdefault(name, []).append(passed(episodes, xs, args.window))
     report, table = summarize(groups, args.metric, args.window, args.resamples, args.seed), []
     if args.metric.startswith("eval_"):
         report["epsilon"] = args.eval_epsilon
     if args.every:
         report["windows"], table = window_table(windows, args.every, args.metric)
-    print(json.dumps(report) if args.json else "\n".join([format_report(report)] + ([""] + table if table else [])))
+        table = [""] + table
+    if xs:
+        report["passed"], more = passed_table(shares, xs, args.window)
+        table += [""] + more
+    print(json.dumps(report) if args.json else "\n".join([format_report(report)] + table))
     if args.plot:
         plot_groups(curves, Path(args.plot), args.window, args.resamples, args.seed,
                     shared_settings(run_dirs, args.group_by))

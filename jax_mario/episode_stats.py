@@ -64,3 +64,14 @@ def by_steps(episodes: dict, every: int, column: str = "max_x_pos") -> np.ndarra
     sums = np.bincount(window, values)
     counts = np.bincount(window)
     return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+
+
+def passed(episodes: dict, xs, window: int) -> np.ndarray:
+    """For each x_pos in ``xs``, the share of the last ``window`` episodes from the level start
+    whose max x_pos went past it (all of them, if fewer): a survival curve over the level, whose
+    drops are the walls where the win rate is lost."""
+    start = from_start(episodes)
+    last = np.asarray(start["max_x_pos"][-window:], float)
+    if len(last) == 0:
+        raise ValueError("no episodes from the level start")
+    return (last[None, :] > np.asarray(xs, float)[:, None]).mean(axis=1)

@@ -75,6 +75,18 @@ def test_every_prints_each_groups_mean_per_window_up_to_its_shortest_run(tmp_pat
     assert json.loads(out)["windows"]["groups"] == {"ddqn": [700, None, 900]}  # strict JSON: no NaN
 
 
+def test_passed_is_the_share_of_the_last_from_start_episodes_past_each_x(tmp_path, capsys):
+    episodes = rundir.read_episodes(mixed_run(tmp_path / "r"))
+    # From the start, max_x 100, 200, 300, 400, 500 (the restarted 3000 and 3100 do not count).
+    np.testing.assert_allclose(episode_stats.passed(episodes, [0, 250, 500], 100), [1, 0.6, 0])
+    np.testing.assert_allclose(episode_stats.passed(episodes, [0, 250, 450], 2), [1, 1, 0.5])
+    code, out, _ = run_main(capsys, tmp_path / "r", "--passed", "250,450", "--window", "3", "--json")
+    assert code == 0 and json.loads(out)["passed"] == {"window": 3, "x_pos": [250, 450],
+                                                       "groups": {"ddqn": [1.0, pytest.approx(1 / 3)]}}
+    code, out, _ = run_main(capsys, tmp_path / "r", "--passed", "250,450", "--window", "3")
+    assert "| group | past 250 | past 450 |" in out and "| ddqn | 1.00 | 0.33 |" in out
+
+
 def test_json_has_exact_keys_and_scores(tmp_path, capsys):
     code, out, _ = run_main(capsys, mixed_run(tmp_path / "r"), "--json", "--window", "3")
     assert code == 0
@@ -266,6 +278,7 @@ def test_the_figure_names_the_settings_its_runs_share(tmp_path):
 @pytest.mark.parametrize("argv", [
     ["--group-by", "colour"], ["--window", "0"], ["--resamples", "0"], ["--metric", "reward"],
     ["--plot", "out.txt"], ["MISSING"], ["EMPTY"], ["--every", "0"], ["--metric", "first_flag", "--every", "10"],
+    ["--passed", "720,300"], ["--passed", "a"], ["--passed", "-5"], ["--passed", ""],
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, argv):
     run = wins_run(tmp_path / "run", [1])
