@@ -14,6 +14,8 @@ PRESETS: dict[str, dict] = {
         "priority": "proportional",    # replay the rare surprising transitions (deaths, new ground) more often
         "restarts": "frontier",        # start episodes from archived states further in: see the level's end
         "restart_prob": 0.5,           # half the episodes still begin at the level start, the ones that count
+        "restart_weights": "failures", # start just before where from-start episodes fail now (Salimans & Chen
+                                       # 2018): beat the count weights on seed 1 at 300k (README)
         "n_step": 3,                   # 3-step returns carry the x-progress reward back faster
         "train_every": 4,              # one update per 4 agent steps, as Mnih et al. (the paper: 1)
         "epsilon_schedule": "linear",  # explore over a fixed number of agent steps, not ~400 updates
