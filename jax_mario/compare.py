@@ -27,6 +27,7 @@ from jax_mario.compare_figure import plot_groups, run_curves, shared_settings
 from jax_mario.rundir import read_config, read_episodes, read_evaluation, read_preset
 
 METRICS = ("win_rate", "max_x", "first_flag", "eval_win_rate", "eval_max_x")
+COLUMNS = {"win_rate": "flag_get", "max_x": "max_x_pos"}  # the episodes.csv column each training metric reads
 GROUP_FIELDS = tuple(f.name for f in dataclasses.fields(Config)) + ("preset",)
 FORMATS = (".png", ".pdf", ".svg")
 
@@ -84,7 +85,7 @@ def run_score(episodes: dict, metric: str, window: int, steps: int | None = None
         if hit:
             return float(hit["agent_steps"]), False
         return float(episodes["agent_steps"][-1] if steps is None else steps), True
-    column = {"win_rate": "flag_get", "max_x": "max_x_pos"}[metric]
+    column = COLUMNS[metric]
     last = np.asarray(start[column][-window:], float)
     return float((last != 0).mean() if metric == "win_rate" else last.mean()), False
 
@@ -233,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--window must be >= 1")
     if args.resamples < 1:
         parser.error("--resamples must be >= 1")
-    if args.every is not None and (args.every < 1 or args.metric not in ("win_rate", "max_x")):
+    if args.every is not None and (args.every < 1 or args.metric not in COLUMNS):
         parser.error("--every must be >= 1 and needs --metric win_rate or max_x")
     try:
         xs = parse_positions(args.passed) if args.passed is not None else None
@@ -258,8 +259,7 @@ def main(argv: list[str] | None = None) -> int:
         groups.setdefault(name, []).append(score)
         curves.setdefault(name, []).append(run_curves(episodes, args.window))
         if args.every:
-            column = {"win_rate": "flag_get", "max_x": "max_x_pos"}[args.metric]
-            windows.setdefault(name, []).append(by_steps(episodes, args.every, column))
+            windows.setdefault(name, []).append(by_steps(episodes, args.every, COLUMNS[args.metric]))
         if xs:
             shares.setdefault(name, []).append(passed(episodes, xs, args.window))
     report, table = summarize(groups, args.metric, args.window, args.resamples, args.seed), []
