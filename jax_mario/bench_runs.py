@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from jax_mario import rundir
-from jax_mario.checkpoint import CheckpointError
+from jax_mario.chunkstore import CheckpointError
 from jax_mario.config import Config
 
 # Not part of what a run is: where it lives, and its budget, which a resume may raise (as train.py --resume).

@@ -19,7 +19,7 @@ import numpy as np
 from scipy import stats
 
 from jax_mario.bench_runs import LearnError, checkpoint_meta
-from jax_mario.checkpoint import CheckpointError
+from jax_mario.chunkstore import CheckpointError
 from jax_mario.cli import Parser, _fail
 from jax_mario.config import Config
 from jax_mario.episode_stats import by_steps, first_flag, from_start, passed
