@@ -229,7 +229,8 @@ def _diagnose(name: str, path: Path, output: Path, window: int | None) -> str | 
         summary = diagnostics.policy_trace(path, output)
         print(f"{summary['steps']} steps; share of actions: {summary['action_share']}")
     elif name == "curves":
-        diagnostics.training_curves(path, output, window or 50)
+        last = diagnostics.training_curves(path, output, window or 50)
+        print("last moving averages: " + ", ".join(f"{k} {v:.4g}" for k, v in last.items()))
     else:
         from jax_mario.levelmap import cached_level_strip
 

@@ -79,26 +79,34 @@ def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: i
             "most_common_end_x": [(int(x_edges[i]), int(counts[i])) for i in top if counts[i]]}
 
 
-def training_curves(run_dir: Path, out: Path, window: int = 50) -> None:
-    """Loss, mean |TD error|, mean Q, epsilon and max x_pos against agent steps (moving averages)."""
+def training_curves(run_dir: Path, out: Path, window: int = 50) -> dict:
+    """Loss, mean |TD error|, mean Q, epsilon and max x_pos against agent steps (moving averages).
+
+    Returns each panel's column and the last point of its moving average (NaN for a column with
+    no finite value, such as the loss before the first update)."""
     plt = _pyplot()
     ep = read_episodes(run_dir)
     steps = np.asarray(ep["agent_steps"])
     panels = (("mean_loss", "Huber loss"), ("mean_abs_td", "mean |TD error|"), ("mean_q", "mean Q(s, a)"),
               ("max_x_pos", "max x_pos"), ("epsilon", "epsilon"))
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 11), sharex=True, constrained_layout=True)
+    last = {}
     for ax, (column, label) in zip(axes, panels):
         y = np.asarray(ep[column], float)
         ok = np.isfinite(y)
+        last[column] = float("nan")
         if ok.any():
+            average = trailing_mean(y[ok], window)
             ax.plot(steps[ok], y[ok], ".", ms=2, alpha=0.3, color="gray")
-            ax.plot(steps[ok], trailing_mean(y[ok], window), color="tab:blue")
+            ax.plot(steps[ok], average, color="tab:blue")
+            last[column] = float(average[-1])
         ax.set(ylabel=label)
         ax.grid(alpha=0.3)
     axes[0].set_title(f"{read_config(run_dir).variant}: training, moving average over {window} episodes")
     axes[-1].set(xlabel="agent steps")
     fig.savefig(out, dpi=100)
     plt.close(fig)
+    return last
 
 
 def write_trace(path: Path, rows: list[dict], action_names: list[str]) -> None:

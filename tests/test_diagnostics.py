@@ -31,10 +31,20 @@ def test_death_map_counts_where_episodes_end(corridor_run, tmp_path):
     assert plot_main(["--deaths", str(corridor_run), "-o", str(tmp_path / "d2.png")]) == 0
 
 
-def test_training_curves(corridor_run, tmp_path):
+def test_training_curves(corridor_run, tmp_path, capsys):
     out = tmp_path / "curves.png"
     assert plot_main(["--curves", str(corridor_run), "-o", str(out), "--window", "5"]) == 0
-    assert iio.imread(out).shape[0] > 500
+    assert iio.imread(out).shape[0] > 500 and iio.imread(out).std() > 5
+    assert "last moving averages: mean_loss " in capsys.readouterr().out
+    last = diagnostics.training_curves(corridor_run, tmp_path / "c2.png", window=5)
+    with open(corridor_run / "episodes.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for column in ("mean_loss", "mean_abs_td", "mean_q", "max_x_pos", "epsilon"):
+        # each panel ends at the mean of its column's last 5 finite values (the loss is NaN before
+        # the first update, so its average skips those episodes)
+        values = [float(r[column]) for r in rows if np.isfinite(float(r[column]))]
+        assert last[column] == pytest.approx(np.mean(values[-5:]))
+    assert len([r for r in rows if np.isfinite(float(r["mean_loss"]))]) >= 5
 
 
 def test_policy_trace(corridor_run, tmp_path, capsys):
