@@ -203,11 +203,6 @@ def test_progress_reads_the_single_environment_layout_of_older_checkpoints():
     assert p.envs == [Episode(actions=[1, 3], reward=6.0, max_x=60, metrics=[[0.5, 1.0, 0.2]], wall=1.5)]
     assert (p.steps, p.updates, p.recent_rewards) == (7, 3, [4.0])
     assert Progress.from_dict(dataclasses.asdict(p)) == p
-    from jax_mario.bench_throughput import bench_learner
-
-    res = bench_learner(calls=2, k=2, progress=lambda m: None, big=0)  # no 1,000,000-transition buffer here
-    shares = [res[f"{kind}_{name}"] for kind in ("sample_share", "prioritized_share") for name in ("stacks", "frames")]
-    assert res["ratio"] == max(shares) and 0 < res["ratio"] < 1
 
 
 def test_the_last_checkpoint_is_written_once_when_the_interval_divides_the_budget(tmp_path):

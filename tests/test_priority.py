@@ -364,3 +364,16 @@ def test_bad_priority_flags_exit_2(argv, names, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and all(name in err for name in names), err
     assert not (tmp_path / "x").exists()
+
+
+def test_the_learner_benchmark_reports_the_sampling_share_of_an_update():
+    """bench.py learner's headline ratio is the largest of its four sampling shares (uniform and
+    prioritized, stacks and frames), each a sampling time over an update's time."""
+    from jax_mario.bench_throughput import bench_learner
+
+    res = bench_learner(calls=2, k=2, progress=lambda m: None, big=0)  # no 1,000,000-transition buffer here
+    shares = [res[f"{kind}_{name}"] for kind in ("sample_share", "prioritized_share") for name in ("stacks", "frames")]
+    assert res["ratio"] == max(shares) and 0 < res["ratio"] < 1
+    for name in ("stacks", "frames"):
+        update_ms = 1e3 / res["updates_per_s_batch32"]
+        assert res[f"sample_share_{name}"] == pytest.approx(res[f"sample_ms_{name}"] / update_ms)
