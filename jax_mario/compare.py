@@ -58,15 +58,17 @@ def group_name(run_dir: Path, field: str) -> str:
 
 def trained_steps(run_dir: Path, episodes: dict) -> int:
     """The agent steps a run trained: its newest checkpoint's; without a checkpoint (a run's logs
-    kept apart, as in results/) its budget, --total-steps; without one, its last row's.
+    kept apart, as in results/) its budget, --total-steps, or its last row's if that is further
+    (a run continued past the budget in config.json, which keeps the first); without a budget,
+    its last row's.
 
     Not the last row's alone: the steps after the last episode that ended count too, and runs of
     one budget must be censored at one value, or a censored pair would not tie."""
     meta = checkpoint_meta(run_dir)
     if meta is not None:
         return int(meta["step"])
-    total = read_config(run_dir).total_steps
-    return int(total) if total is not None else int(episodes["agent_steps"][-1])
+    total, last = read_config(run_dir).total_steps, int(episodes["agent_steps"][-1])
+    return last if total is None else max(int(total), last)
 
 
 def run_score(episodes: dict, metric: str, window: int, steps: int | None = None) -> tuple[float, bool]:

@@ -213,6 +213,11 @@ def test_runs_of_one_budget_without_a_flag_are_censored_at_it_and_tie(tmp_path, 
     report = json.loads(out)
     assert code == 0 and [report["groups"][g]["scores"] for g in ("ddqn", "dqn")] == [[1000], [1000]]
     assert report["improvement"] == {"ddqn>dqn": 0.5, "dqn>ddqn": 0.5}
+    # A run continued past the budget its config.json names is censored at its last row, not at that budget.
+    make_run(tmp_path / "dqn-seed1", [(500, 0, 50, 0, 0), (1700, 0, 60, 0, 0)], variant="dqn", seed=1,
+             total_steps=1000)
+    report = json.loads(run_main(capsys, tmp_path, "--metric", "first_flag", "--json", "--resamples", "100")[1])
+    assert report["groups"]["dqn"]["scores"] == [1000, 1700]
 
 
 def test_experiment_dir_grouped_by_variant_and_seed(tmp_path, capsys):
