@@ -94,12 +94,11 @@ def training_curves(run_dir: Path, out: Path, window: int = 50) -> dict:
     for ax, (column, label) in zip(axes, panels):
         y = np.asarray(ep[column], float)
         ok = np.isfinite(y)
-        last[column] = float("nan")
+        average = trailing_mean(y[ok], window)
+        last[column] = float(average[-1]) if ok.any() else float("nan")
         if ok.any():
-            average = trailing_mean(y[ok], window)
             ax.plot(steps[ok], y[ok], ".", ms=2, alpha=0.3, color="gray")
             ax.plot(steps[ok], average, color="tab:blue")
-            last[column] = float(average[-1])
         ax.set(ylabel=label)
         ax.grid(alpha=0.3)
     axes[0].set_title(f"{read_config(run_dir).variant}: training, moving average over {window} episodes")

@@ -24,7 +24,7 @@ import numpy as np
 
 from jax_mario import rundir
 from jax_mario.bench_runs import LearnError, checkpoint_meta, config_differences
-from jax_mario.checkpoint import CheckpointError, atomic_write
+from jax_mario.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config
 from jax_mario.episode_stats import flag_counts, from_start
 from jax_mario.presets import apply_preset

@@ -34,7 +34,8 @@ def test_death_map_counts_where_episodes_end(corridor_run, tmp_path):
 def test_training_curves(corridor_run, tmp_path, capsys):
     out = tmp_path / "curves.png"
     assert plot_main(["--curves", str(corridor_run), "-o", str(out), "--window", "5"]) == 0
-    assert iio.imread(out).shape[0] > 500 and iio.imread(out).std() > 5
+    image = iio.imread(out)
+    assert image.shape[0] > 500 and image.std() > 5
     assert "last moving averages: mean_loss " in capsys.readouterr().out
     last = diagnostics.training_curves(corridor_run, tmp_path / "c2.png", window=5)
     with open(corridor_run / "episodes.csv", newline="") as f:

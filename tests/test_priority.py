@@ -374,6 +374,6 @@ def test_the_learner_benchmark_reports_the_sampling_share_of_an_update():
     res = bench_learner(calls=2, k=2, progress=lambda m: None, big=0)  # no 1,000,000-transition buffer here
     shares = [res[f"{kind}_{name}"] for kind in ("sample_share", "prioritized_share") for name in ("stacks", "frames")]
     assert res["ratio"] == max(shares) and 0 < res["ratio"] < 1
+    update_ms = 1e3 / res["updates_per_s_batch32"]
     for name in ("stacks", "frames"):
-        update_ms = 1e3 / res["updates_per_s_batch32"]
         assert res[f"sample_share_{name}"] == pytest.approx(res[f"sample_ms_{name}"] / update_ms)
