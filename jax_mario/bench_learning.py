@@ -112,6 +112,9 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
         greedy = evaluate(greedy_env, params, 1, GREEDY_EPSILON, config.seed, recorder, progress=progress)
         progress(f"seed {run.seed}: the random policy, {episodes} episodes")
         random = evaluate(env, None, episodes, seed=config.seed, progress=progress)
+    # Kept in the run directory as evaluate.py --save keeps its own, so bin/compare.py reads them (eval_ metrics).
+    for result, recorded in ((trained, None), (greedy, record)):
+        rundir.save_evaluation(run.run_dir, rundir.with_settings(result, config, config.seed, str(run.run_dir), recorded))
     from_start, restarted = episode_stats.flag_counts(log)
     steps, seconds = trained_so_far(run.run_dir)
     return {

@@ -158,8 +158,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         from jax_mario.diagnostics import write_trace
 
         write_trace(Path(args.trace), trace, env.get_action_meanings())
-    result.update(world=config.world, stage=config.stage, stall_steps=config.stall_steps, source=args.source,
-                  record=args.record)
+    result = rundir.with_settings(result, config, args.seed, args.source, args.record)
     if args.save:
         print(f"saved to {rundir.save_evaluation(Path(args.source), result)}", file=sys.stderr)
     if args.json:

@@ -9,6 +9,7 @@ import pytest
 
 from jax_mario.bench import main as bench_main
 from jax_mario.bench_runs import parse_seeds
+from jax_mario.compare import main as compare_main
 from runs import rows
 
 TINY = ["learn", "--env", "corridor", "--seeds", "0", "--eval-episodes", "2", "--buffer-size", "300",
@@ -47,6 +48,15 @@ def test_a_run_is_trained_then_skipped_then_continued_and_another_config_refused
     assert seed["train_flags_restarted"] == 0
     assert {"win_rate", "mean_max_x_pos", "max_max_x_pos"} <= set(seed["eval"])
     assert seed["ratio"] == pytest.approx(seed["eval"]["mean_max_x_pos"] / seed["random"]["mean_max_x_pos"])
+    # Both evaluations are kept in the run directory, as evaluate.py --save keeps them, for bin/compare.py.
+    saved = json.loads((run_dir / "evaluate.json").read_text())
+    assert set(saved) == {"epsilon 0.02", "epsilon 0"}
+    assert {k: saved["epsilon 0.02"][k] for k in seed["eval"]} == seed["eval"]
+    assert saved["epsilon 0"]["max_max_x_pos"] == seed["greedy"]["max_x_pos"]
+    assert saved["epsilon 0"]["per_episode"][0]["flag_get"] == seed["greedy"]["flag"]
+    assert (saved["epsilon 0.02"]["seed"], saved["epsilon 0.02"]["source"]) == (0, str(run_dir))
+    assert compare_main([str(run_dir), "--metric", "eval_max_x", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["groups"]["ddqn"]["scores"] == [seed["eval"]["mean_max_x_pos"]]
 
     # The same command again: nothing trained, the same figures.
     code, again, _ = bench(capsys, tmp_path, "--total-steps", "120")
