@@ -95,14 +95,15 @@ def test_one_step_window_passes_through():
 
 def test_the_host_side_parts_import_no_jax():
     """Replay, priorities, restarts, the component factory, the config, the run directory, the
-    CLI and the reading of finished runs (compare.py) are numpy on the host: importing them must not
-    load JAX (a fresh interpreter, as a process actor or the sweep driver is; a bad flag is reported
-    before JAX starts, and compare.py reads logs without starting it)."""
+    CLI, the sweep's driver and the reading of finished runs (compare.py) are numpy on the host:
+    importing them must not load JAX (a fresh interpreter, as a process actor or the sweep driver is;
+    a bad flag is reported before JAX starts, and compare.py reads logs without starting it)."""
     import subprocess
     import sys
 
     modules = ["batch", "sumtree", "replay", "frame_replay", "priority", "restarts", "components", "config",
-               "rundir", "cli", "bench_runs", "episode_stats", "compare_figure", "compare"]
+               "rundir", "cli", "presets", "bench_runs", "episode_stats", "compare_figure", "compare", "grid",
+               "sweep_cli", "sweep"]
     code = ("import sys\n" + "".join(f"import jax_mario.{m}\n" for m in modules)
             + "print(sorted({m.split('.')[0] for m in sys.modules} & {'jax', 'jaxlib', 'flax', 'optax'}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
