@@ -50,9 +50,10 @@ def find_runs(paths: list) -> list[Path]:
 
 
 def group_name(run_dir: Path, field: str) -> str:
-    """str() of the run's Config ``field``, or of config.json's top-level ``preset`` key."""
+    """str() of the run's Config ``field``, or config.json's top-level ``preset`` key ("no preset" if None)."""
     if field == "preset":
-        return str(read_preset(run_dir))
+        preset = read_preset(run_dir)
+        return "no preset" if preset is None else preset
     return str(getattr(read_config(run_dir), field))
 
 

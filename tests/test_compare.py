@@ -242,7 +242,7 @@ def test_group_by_preset_and_run_dirs_given_directly(tmp_path, capsys):
     a = wins_run(tmp_path / "a", [1, 0], preset="fast")
     b = wins_run(tmp_path / "b", [0, 0])
     report = json.loads(run_main(capsys, a, b, a, "--group-by", "preset", "--metric", "max_x", "--json")[1])
-    assert {k: g["scores"] for k, g in report["groups"].items()} == {"None": [100.0], "fast": [1600.0]}
+    assert {k: g["scores"] for k, g in report["groups"].items()} == {"no preset": [100.0], "fast": [1600.0]}
 
 
 def test_band_of_one_and_two_runs():
