@@ -6,6 +6,7 @@ the level start only, as every figure the project reports (jax_mario.episode_sta
 from __future__ import annotations
 
 import dataclasses
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -64,6 +65,13 @@ def shared_settings(run_dirs: list, group_by: str) -> str:
     return ", ".join(([f"preset {preset}"] if preset else []) + shared) or "the paper's settings"
 
 
+def caption(window: int, settings: str, width: int = 160) -> str:
+    """The figure's title: what the curves are, then the runs' shared settings in lines of at most
+    ``width`` characters (runs against the paper's defaults can share a dozen, wider than the figure)."""
+    head = f"Mean over runs, 95 % bootstrap band; window {window}; episodes from the level start only"
+    return head + (f"\n{textwrap.fill(settings, width)}" if settings else "")
+
+
 def plot_groups(curves: dict, out: Path, window: int, resamples: int = 10_000, seed: int = 0,
                 settings: str = "") -> None:
     """Figure 1 with a confidence band per group (``curves``: name -> run_curves of each run) into
@@ -82,8 +90,7 @@ def plot_groups(curves: dict, out: Path, window: int, resamples: int = 10_000, s
                 ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.2)
     axes[0].set(title=f"Reward, trailing mean over {window} episodes", xlabel="agent steps", ylabel="reward")
     axes[1].set(title=f"Wins over the last {window} episodes", xlabel="agent steps", ylabel="win %")
-    fig.suptitle(f"Mean over runs, 95 % bootstrap band; window {window}; episodes from the level start only"
-                 + (f"\n{settings}" if settings else ""))
+    fig.suptitle(caption(window, settings), fontsize=10)
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend()

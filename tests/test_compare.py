@@ -245,6 +245,15 @@ def test_group_by_preset_and_run_dirs_given_directly(tmp_path, capsys):
     assert {k: g["scores"] for k, g in report["groups"].items()} == {"no preset": [100.0], "fast": [1600.0]}
 
 
+def test_caption_wraps_the_shared_settings_at_commas():
+    settings = ", ".join(f"setting_{i}={i}" for i in range(30))
+    head, *lines = compare_figure.caption(300, settings, width=60).split("\n")
+    assert head.startswith("Mean over runs") and "window 300" in head
+    assert len(lines) > 1 and all(len(line) <= 60 for line in lines)
+    assert " ".join(lines) == settings
+    assert compare_figure.caption(300, "") == head
+
+
 def test_band_of_one_and_two_runs():
     one = [(np.array([100.0, 200.0]), np.array([1.0, 3.0]), np.array([0.0, 50.0]))]
     grid, [(mean, lo, hi), _] = compare_figure.band(one, resamples=100)
