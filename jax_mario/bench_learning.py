@@ -114,7 +114,8 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
         random = evaluate(env, None, episodes, seed=config.seed, progress=progress)
     # Kept in the run directory as evaluate.py --save keeps its own, so bin/compare.py reads them (eval_ metrics).
     for result, recorded in ((trained, None), (greedy, record)):
-        rundir.save_evaluation(run.run_dir, rundir.with_settings(result, config, config.seed, str(run.run_dir), recorded))
+        saved = rundir.with_settings(result, config, config.seed, str(run.run_dir), recorded)
+        rundir.save_evaluation(run.run_dir, saved)
     from_start, restarted = episode_stats.flag_counts(log)
     steps, seconds = trained_so_far(run.run_dir)
     return {

@@ -132,7 +132,7 @@ def _evaluations(run_dir: Path) -> tuple[Path, dict]:
     return path, json.loads(path.read_text()) if path.exists() else {}
 
 
-def with_settings(result: dict, config, seed: int, source: str | None, record: str | None) -> dict:
+def with_settings(result: dict, config: Config, seed: int, source: str | None, record: str | None) -> dict:
     """``result`` (jax_mario.evaluate.evaluate's) with what it was played under, as evaluate.json keeps it:
     the level, the stall truncation, the seed, the params' source and the recording, if any."""
     return {**result, "world": config.world, "stage": config.stage, "stall_steps": config.stall_steps,
