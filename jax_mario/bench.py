@@ -154,11 +154,11 @@ def _learn_flags(parser) -> None:
     parser.add_argument("--seeds", metavar="K,K,...", help="seeds to train, comma-separated (default: --seed)")
     parser.add_argument("--run-root", metavar="DIR", default="runs/bench-learn",
                         help="seed K's run goes to DIR/<preset or 'learn'>-seed<K> (default runs/bench-learn)")
-    parser.add_argument("--eval-episodes", type=int, default=20,
-                        help="episodes of the trained policy, and of the random one (default 20)")
-    parser.add_argument("--eval-epsilon", type=float, default=0.02,
-                        help="exploration of the trained policy (default 0.02, the paper's)")
-    parser.add_argument("--record", metavar="FILE", help="record the first seed's greedy episode (.gif/.mp4)")
+    parser.add_argument("--fresh-episodes", type=int, default=100,
+                        help="after training, episodes at --eval-epsilon of the last params and of the best "
+                        "snapshot, on draws of their own, and of the random policy (default 100)")
+    parser.add_argument("--record", metavar="FILE", help="record the first seed's greedy episode, of its best "
+                        "snapshot if it has one (.gif/.mp4)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--no-progress", action="store_true", help="no training progress bar")
     add_config_flags(parser)
@@ -173,15 +173,15 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
 
     total = args.pop("total_steps", 100_000)
     preset, seeds, run_root = args.pop("preset"), args.pop("seeds"), args.pop("run_root")
-    episodes, epsilon, record = args.pop("eval_episodes"), args.pop("eval_epsilon"), args.pop("record")
+    episodes, record = args.pop("fresh_episodes"), args.pop("record")
     progress_bar = not args.pop("no_progress")
     if "run_dir" in args:
         parser.error("bench learn puts each seed's run in --run-root DIR/<preset or 'learn'>-seed<K>: "
                      "pass --run-root, not --run-dir")
     if seeds is not None and "seed" in args:
         parser.error("give --seeds or --seed, not both")
-    if episodes < 1 or not 0 <= epsilon <= 1:
-        parser.error("--eval-episodes must be >= 1 and --eval-epsilon in [0, 1]")
+    if episodes < 1:
+        parser.error(f"invalid --fresh-episodes {episodes}: must be >= 1")
     if record and Path(record).suffix.lower() not in (".gif", ".mp4"):
         parser.error(f"cannot record to {record}: valid formats are .gif, .mp4")
     try:
@@ -193,7 +193,7 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     try:
-        res = learning.bench_learn(command, runs, preset, episodes, epsilon, record, log, progress_bar)
+        res = learning.bench_learn(command, runs, preset, episodes, record, log, progress_bar)
     except LearnError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -12,12 +12,13 @@ the level start; evaluation always plays from the level start (``evaluate`` rese
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 from pathlib import Path
 
 import numpy as np
 
-from jax_mario import episode_stats, rundir
+from jax_mario import episode_stats, eval_stats, rundir
 from jax_mario.bench_runs import (LearnError, SeedRun, config_differences, plan_run, seed_run_dir,
                                   trained_so_far)
 from jax_mario.config import Config
@@ -36,6 +37,7 @@ LEARN_SETTINGS = {
     "loop": "sequential",          # the order runs A and B in the README were measured with
 }
 EPISODES = 10**9  # the budget is agent steps, not episodes
+MAX_SLOTS = 16  # environments a fresh evaluation plays in lockstep
 GREEDY_EPSILON = 0.0
 
 
@@ -88,46 +90,80 @@ def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: b
 
 def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | None = None,
                   progress=print) -> dict:
-    """One seed's figures: the first from-start flag and flag counts of training, then from the level
-    start ``episodes`` episodes at ``epsilon``, one greedy episode and as many random ones."""
+    """One seed's figures: the first from-start flag and flag counts of training; the evaluation curve
+    (evaluations.csv, if the run was evaluated during training); then fresh, from the level start, the
+    greedy episode and ``episodes`` at ``epsilon`` of the last params and of the best snapshot (if any),
+    and ``episodes`` of the random policy."""
     from jax_mario.checkpoint import CheckpointError, load_params
     from jax_mario.evaluate import Recorder, evaluate
+    from jax_mario.evaluation import BEST, Players, read_best
     from jax_mario.components import make_environment
 
     config = run.config
     with contextlib.ExitStack() as emulators:  # closed at the end: a bench of many seeds does not pile them up
-        env = emulators.enter_context(contextlib.closing(make_environment(config)))
+        players = Players(config, min(episodes + 1, MAX_SLOTS))
+        emulators.callback(players.close)
         try:
             log = rundir.read_episodes(run.run_dir)
             # The config's head: dueling params evaluate with the dueling network, and a mismatch is an error.
-            params = load_params(run.run_dir / "params.msgpack", int(env.action_space.n), dueling=config.dueling)
+            load = functools.partial(load_params, num_actions=players.num_actions, dueling=config.dueling)
+            last = load(run.run_dir / "params.msgpack")
+            chosen = read_best(run.run_dir)
+            best = load(run.run_dir / BEST) if chosen is not None else None
+            evals = rundir.read_evaluations(run.run_dir) if config.eval_every is not None else None
         except CheckpointError as e:
             raise LearnError(str(e)) from None
-        progress(f"seed {run.seed}: {episodes} episodes at epsilon {epsilon}")
-        trained = evaluate(env, params, episodes, epsilon, config.seed, progress=progress)
-        greedy_env, recorder = env, None
+        figures = {}
+        for which, (name, params) in enumerate((("last", last), ("best", best), ("random", None))):
+            if name == "best" and best is None:
+                continue
+            progress(f"seed {run.seed}: {name}{' policy' if params is None else ' params'}, {episodes} fresh "
+                     f"episodes{'' if params is None else f' at epsilon {epsilon} and 1 greedy'}")
+            figures[name] = players.fresh(params, episodes, epsilon, config.seed, which)
         if record:
-            greedy_env = emulators.enter_context(contextlib.closing(make_environment(config, render_mode="rgb_array")))
+            env = emulators.enter_context(contextlib.closing(make_environment(config, render_mode="rgb_array")))
             recorder = emulators.enter_context(contextlib.closing(Recorder(record)))
-        greedy = evaluate(greedy_env, params, 1, GREEDY_EPSILON, config.seed, recorder, progress=progress)
-        progress(f"seed {run.seed}: the random policy, {episodes} episodes")
-        random = evaluate(env, None, episodes, seed=config.seed, progress=progress)
-    # Kept in the run directory as evaluate.py --save keeps its own, so bin/compare.py reads them (eval_ metrics).
-    for result, recorded in ((trained, None), (greedy, record)):
-        saved = rundir.with_settings(result, config, config.seed, str(run.run_dir), recorded)
-        rundir.save_evaluation(run.run_dir, saved)
+            evaluate(env, last if best is None else best, 1, GREEDY_EPSILON, config.seed, recorder)
+    # The last params' figures are kept in the run directory as evaluate.py --save keeps its own, so
+    # bin/compare.py reads them (eval_ metrics).
+    (greedy, trained), random = figures["last"], figures["random"][1]
+    for eps, result, recorded in ((epsilon, trained, None), (GREEDY_EPSILON, _one(greedy), record if best is None
+                                                              else None)):
+        result = {"policy": "params", "epsilon": eps, **result}
+        rundir.save_evaluation(run.run_dir, rundir.with_settings(result, config, config.seed, str(run.run_dir),
+                                                                 recorded))
     from_start, restarted = episode_stats.flag_counts(log)
     steps, seconds = trained_so_far(run.run_dir)
-    return {
+    res = {
         "seed": run.seed, "run_dir": str(run.run_dir), "status": run.status,
         "agent_steps": steps, "train_episodes": len(log["episode"]), "train_seconds": seconds,
         "first_flag": episode_stats.first_flag(log),
         "train_flags_from_start": from_start, "train_flags_restarted": restarted,
+        "during": None if evals is None else eval_stats.summary(evals, seconds),
         "eval": {"epsilon": epsilon, "episodes": episodes, **_summary(trained)},
-        "greedy": {"flag": bool(greedy["per_episode"][0]["flag_get"]), "max_x_pos": greedy["max_max_x_pos"]},
+        "greedy": _greedy(greedy),
+        "best": None,
         "random": {"episodes": episodes, **_summary(random)},
         "ratio": _ratio(trained["mean_max_x_pos"], random["mean_max_x_pos"]),
     }
+    if best is not None:
+        best_greedy, best_trained = figures["best"]
+        res["best"] = {"agent_steps": chosen["agent_steps"], "minutes": round(chosen["wall_seconds"] / 60, 2),
+                       "chosen_by": {k: chosen[k] for k in ("win_rate", "mean_max_x", "greedy_flag")},
+                       "eval": {"epsilon": epsilon, "episodes": episodes, **_summary(best_trained)},
+                       "greedy": _greedy(best_greedy), "recorded": record}
+    return res
+
+
+def _one(row: dict) -> dict:
+    """One episode's row as an evaluation's summary."""
+    from jax_mario.evaluate import summarize
+
+    return summarize([row])
+
+
+def _greedy(row: dict) -> dict:
+    return {"flag": bool(row["flag_get"]), "max_x_pos": int(row["max_x_pos"])}
 
 
 def _summary(result: dict) -> dict:
@@ -138,12 +174,12 @@ def _ratio(a: float, b: float) -> float | None:
     return a / b if b else None
 
 
-def bench_learn(command: Config, runs: list[SeedRun], preset: str | None = None, eval_episodes: int = 20,
-                eval_epsilon: float = 0.02, record: str | None = None, progress=print,
-                progress_bar: bool = True) -> dict | None:
-    """Train every seed of :func:`plan_seeds` to the budget (or continue, or skip), then evaluate each;
-    the report, or None when a signal stopped training (the same command continues it)."""
-    total_steps = command.total_steps
+def bench_learn(command: Config, runs: list[SeedRun], preset: str | None = None, fresh_episodes: int = 100,
+                record: str | None = None, progress=print, progress_bar: bool = True) -> dict | None:
+    """Train every seed of :func:`plan_seeds` to the budget (or continue, or skip), then evaluate each
+    afresh at the command's --eval-epsilon; the report, or None when a signal stopped training (the
+    same command continues it)."""
+    total_steps, epsilon = command.total_steps, command.eval_epsilon
     start = time.perf_counter()
     for run in runs:
         if not train_seed(run, preset, progress, progress_bar):
@@ -153,19 +189,22 @@ def bench_learn(command: Config, runs: list[SeedRun], preset: str | None = None,
     session = time.perf_counter() - start
     per_seed = []
     for i, run in enumerate(runs):
-        res = evaluate_seed(run, eval_episodes, eval_epsilon, record if i == 0 else None, progress)
+        res = evaluate_seed(run, fresh_episodes, epsilon, record if i == 0 else None, progress)
         # Only keys derived from the budget can differ: a run continued past its first budget keeps them.
         res["config_changes"] = {k: getattr(run.config, k)
                                  for k in config_differences(run.config, command, ("run_dir", "seed"))}
         per_seed.append(res)
     ratios = [r["ratio"] for r in per_seed if r["ratio"] is not None]
     settings = {k: v for k, v in command.to_dict().items() if k not in ("seed", "run_dir")}
+    bests = [r["best"] for r in per_seed if r["best"] is not None]
     return {
         "benchmark": "learn", "preset": preset, "settings": settings, "total_steps": total_steps,
-        "eval_episodes": eval_episodes, "eval_epsilon": eval_epsilon, "session_train_seconds": session,
+        "fresh_episodes": fresh_episodes, "eval_epsilon": epsilon, "session_train_seconds": session,
         "seeds": per_seed,
         "greedy_flags": sum(r["greedy"]["flag"] for r in per_seed),
+        "greedy_clears_during": sum(bool(r["during"] and r["during"]["first_greedy_clear"]) for r in per_seed),
         "mean_win_rate": float(np.mean([r["eval"]["win_rate"] for r in per_seed])),
+        "mean_best_win_rate": float(np.mean([b["eval"]["win_rate"] for b in bests])) if bests else None,
         "ratio": float(np.mean(ratios)) if ratios else None,
     }
 
@@ -176,15 +215,23 @@ def _first_flag_text(first: dict | None) -> str:
     return f"{first['agent_steps']:,} / {first['episode']} / {first['wall_seconds'] / 60:.1f}"
 
 
+def _when_text(at: dict | None) -> str:
+    return "none" if at is None else f"{at['agent_steps']:,} / {at['minutes']:.1f} min"
+
+
+def _percent(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.0f}"
+
+
 def print_learn(res: dict) -> None:
-    """The report as a table: a row per seed, then the summary line."""
+    """The report as a table: a row per seed, its evaluation curve and best snapshot, then the summary."""
     s = res["settings"]
     seeds = res["seeds"]
+    n, eps = res["fresh_episodes"], res["eval_epsilon"]
     where = "the corridor" if s["env"] == "corridor" else f"{s['world']}-{s['stage']}"
     print(f"learn benchmark: {res['preset'] or 'LEARN_SETTINGS'}, {s['variant']} on {where}, "
-          f"{res['total_steps']:,} agent steps a seed, {len(seeds)} seed(s); from the level start: "
-          f"{res['eval_episodes']} episodes at epsilon {res['eval_epsilon']}, 1 greedy, "
-          f"{res['eval_episodes']} random")
+          f"{res['total_steps']:,} agent steps a seed, {len(seeds)} seed(s); fresh, from the level start: "
+          f"{n} episodes at epsilon {eps} and 1 greedy of the last params (and of the best snapshot), {n} random")
     print(f"  {'seed':>4} {'steps':>9} {'train min':>9}  {'first flag: steps / ep / min':<29} "
           f"{'flags start/rest.':>17} {'win %':>6} {'mean x':>7} {'best x':>7} {'greedy x':>11} "
           f"{'random x':>9} {'ratio':>6}")
@@ -197,9 +244,22 @@ def print_learn(res: dict) -> None:
               f"{r['train_flags_from_start']:>8} / {r['train_flags_restarted']:<6} {100 * e['win_rate']:>6.0f} "
               f"{e['mean_max_x_pos']:>7.0f} {e['max_max_x_pos']:>7} {greedy:>11} "
               f"{r['random']['mean_max_x_pos']:>9.0f} {ratio:>6}")
+        d, b = r["during"], r["best"]
+        if d is not None:
+            share = "-" if d["eval_share"] is None else f"{100 * d['eval_share']:.1f} %"
+            print(f"       during training ({d['evaluations']} evaluations, {share} of the wall time): first greedy "
+                  f"clear {_when_text(d['first_greedy_clear'])}; first win rate >= 50 % "
+                  f"{_when_text(d['first_win_rate_50'])}; last 5: win {_percent(d['last5_win_rate'])} %, mean x "
+                  f"{d['last5_mean_max_x']:.0f}")
+        if b is not None:
+            bg = f"{b['greedy']['max_x_pos']}{' flag' if b['greedy']['flag'] else ''}"
+            print(f"       best snapshot (step {b['agent_steps']:,}, chosen at win {_percent(b['chosen_by']['win_rate'])} "
+                  f"%): fresh win {_percent(b['eval']['win_rate'])} %, mean x {b['eval']['mean_max_x_pos']:.0f}, "
+                  f"greedy {bg}")
         if r["config_changes"]:
             print(f"       note: seed {r['seed']}'s run keeps its own {r['config_changes']} from its first budget")
     ratio = f"{res['ratio']:.2f}" if res["ratio"] is not None else "-"
-    print(f"  greedy episode reached the flag in {res['greedy_flags']} of {len(seeds)} seed(s); mean win rate "
-          f"{100 * res['mean_win_rate']:.1f} % (epsilon {res['eval_epsilon']}); mean ratio trained / random "
-          f"mean max x_pos {ratio}   (runs: {', '.join(r['run_dir'] for r in seeds)})")
+    print(f"  greedy episode of the last params reached the flag in {res['greedy_flags']} of {len(seeds)} seed(s), "
+          f"during training in {res['greedy_clears_during']}; mean fresh win rate {100 * res['mean_win_rate']:.1f} % "
+          f"(last params), {_percent(res['mean_best_win_rate'])} % (best snapshots) at epsilon {eps}; mean ratio "
+          f"trained / random mean max x_pos {ratio}   (runs: {', '.join(r['run_dir'] for r in seeds)})")

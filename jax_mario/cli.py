@@ -17,6 +17,7 @@ from jax_mario.config import Config, add_config_flags
 from jax_mario.presets import apply_preset, describe, preset_names
 
 RESUMABLE = {"total_steps", "episodes"}
+PARAMS_FILES = {"last": "params.msgpack", "best": "best.msgpack"}
 
 
 class Parser(argparse.ArgumentParser):
@@ -89,6 +90,9 @@ def evaluate_main(argv: list[str] | None = None) -> int:
                     "Bros; print the win rate, max x_pos and reward; optionally record the episodes.")
     parser.add_argument("source", nargs="?", metavar="PARAMS_OR_RUN_DIR",
                         help="a params.msgpack, or a run directory (its config sets the environment)")
+    parser.add_argument("--params", choices=("last", "best"), default="last", help="with RUN_DIR: its last params "
+                        "(params.msgpack), or those of its best evaluation during training (best.msgpack, "
+                        "--eval-every) (default last)")
     parser.add_argument("--episodes", type=int, default=10, help="episodes to play (default 10)")
     parser.add_argument("--epsilon", type=float, default=0.0, help="exploration while playing (default 0)")
     parser.add_argument("--random", action="store_true", help="play the uniformly random policy instead")
@@ -110,6 +114,11 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     if args.save and any(getattr(args, k) is not None for k in ("world", "stage", "actions")):
         parser.error("--save keeps evaluations on the run's own level and actions: drop --world, --stage and "
                      "--actions")
+    if args.params == "best" and (args.random or args.source is None or not Path(args.source).is_dir()):
+        parser.error("--params best plays a run directory's best.msgpack: give RUN_DIR")
+    if args.params == "best" and args.save:
+        parser.error("--save keeps evaluations of the run's last params (bin/compare.py scores them): drop --save "
+                     "or --params best")
     if args.trace and args.random:
         parser.error("--trace needs params: the random policy has no Q-values")
     if (args.source is None) == (not args.random):
@@ -131,8 +140,11 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         if args.source is not None:
             source = Path(args.source)
             if source.is_dir():
-                config, params_path = rundir.read_config(source), source / "params.msgpack"
+                config, params_path = rundir.read_config(source), source / PARAMS_FILES[args.params]
                 dueling = config.dueling
+                if not params_path.exists() and args.params == "best":
+                    return _fail(f"{params_path}: no such file (the run was trained without --eval-every, or has "
+                                 "not reached its first evaluation)")
             else:
                 params_path = source
         changes = {k: getattr(args, k) for k in ("world", "stage", "actions", "stall_steps")

@@ -105,6 +105,13 @@ class Config:
                        "subprocess each", ACTOR_KINDS)
     loop: str = _opt("overlapped", "overlapped: act on the params from before the latest update call while it "
                      "runs (acting lags one call); sequential: the paper's order, act, store, update", LOOPS)
+    # -- evaluation during training ------------------------------------------------------------
+    eval_every: int | None = _opt(None, "every N agent steps, play the online params from the level start: one "
+                                  "greedy episode and --eval-episodes at --eval-epsilon, on environments of their "
+                                  "own; rows in evaluations.csv, the best params in best.msgpack (default: never)",
+                                  type=int)
+    eval_episodes: int = _opt(10, "evaluation during training: episodes at --eval-epsilon, besides the greedy one")
+    eval_epsilon: float = _opt(0.02, "evaluation during training: exploration (the paper's agents kept 0.02)")
     # -- the run ---------------------------------------------------------------------------------
     run_dir: str | None = _opt(None, "where to write the run (default runs/<variant>-<world>-<stage>-"
                                "seed<seed>-<timestamp>)", type=str)
@@ -119,9 +126,9 @@ class Config:
         for name in ("frame_skip", "frame_stack", "episodes", "batch_size", "target_every", "train_every", "n_step",
                      "updates_per_call",
                      "num_envs", "buffer_size", "checkpoint_every", "epsilon_steps", "restart_cell",
-                     "restart_every", "restart_reach"):
+                     "restart_every", "restart_reach", "eval_episodes"):
             _require(name, getattr(self, name) >= 1, "must be >= 1")
-        for name in ("stall_steps", "total_steps", "priority_beta_steps"):
+        for name in ("stall_steps", "total_steps", "priority_beta_steps", "eval_every"):
             value = getattr(self, name)
             _require(name, value is None or value >= 1, "must be >= 1")
         _require("learning_starts", self.learning_starts >= 0, "must be >= 0")
@@ -129,7 +136,7 @@ class Config:
         _require("huber_delta", self.huber_delta > 0, "must be > 0")
         _require("gamma", 0 <= self.gamma <= 1, "must be in [0, 1]")
         _require("epsilon_decay", 0 < self.epsilon_decay <= 1, "must be in (0, 1]")
-        for name in ("epsilon_start", "epsilon_end"):
+        for name in ("epsilon_start", "epsilon_end", "eval_epsilon"):
             _require(name, 0 <= getattr(self, name) <= 1, "must be in [0, 1]")
         _require("buffer_size", self.buffer_size >= self.batch_size, "must hold at least one batch")
         _require("priority_alpha", self.priority_alpha >= 0, "must be >= 0")

@@ -12,6 +12,8 @@ the same episode; the paper's agents always kept epsilon 0.02.
 from __future__ import annotations
 
 import warnings
+from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 
 import jax
@@ -99,14 +101,120 @@ def evaluate(env, params=None, episodes: int = 10, epsilon: float = 0.0, seed: i
         if progress is not None:
             progress(f"episode {episode + 1}/{episodes}: reward {reward:.0f}, max x_pos {max_x}, "
                      f"{'flag' if info['flag_get'] else 'no flag'}, {length} steps")
+    return {"policy": "random" if params is None else "params", "epsilon": None if params is None else epsilon,
+            **summarize(rows)}
+
+
+def summarize(rows: list[dict]) -> dict:
+    """The figures of played episodes (rows of reward, max_x_pos, flag_get, length): the win rate,
+    the mean and max of the max x_pos, the mean reward, and the rows themselves."""
     xs = [r["max_x_pos"] for r in rows]
     return {
-        "policy": "random" if params is None else "params",
-        "epsilon": None if params is None else epsilon,
-        "episodes": episodes,
+        "episodes": len(rows),
         "win_rate": float(np.mean([r["flag_get"] for r in rows])),
         "mean_max_x_pos": float(np.mean(xs)),
         "max_max_x_pos": int(np.max(xs)),
         "mean_reward": float(np.mean([r["reward"] for r in rows])),
         "per_episode": rows,
     }
+
+
+def episode_rngs(key: tuple[int, ...], episodes: int) -> list[np.random.Generator]:
+    """One generator per episode, from ``key`` and the episode's index alone: an episode's draws do
+    not depend on which environment plays it, or when."""
+    return [np.random.default_rng([*key, j]) for j in range(episodes)]
+
+
+@dataclass
+class _Start:
+    """How an episode begins: from the level start, or, having followed the greedy leader to its
+    step ``length``, from the leader's save state there with its own first action already drawn."""
+
+    j: int
+    snapshot: object = None
+    reward: float = 0.0
+    max_x: int = 0
+    length: int = 0
+    action: int | None = None
+
+
+def _bucket(k: int, slots: int) -> int:
+    """The batch a forward pass over ``k`` environments is padded to: a power of two (one trace each)."""
+    return min(slots, 1 << (k - 1).bit_length())
+
+
+def play(envs, q_fn, params, epsilons, rngs, pool=None) -> list[dict]:
+    """Play one episode per entry of ``epsilons`` from the level start, on ``envs`` in lockstep.
+
+    Episode j explores with probability ``epsilons[j]`` at each step, its draws from ``rngs[j]``
+    (a uniform draw, then the random action if it explores); epsilon 1 is the uniformly random
+    policy and needs no params. Each step, one jitted forward pass ``q_fn(params, obs)`` over the
+    environments playing gives the greedy actions; ``pool`` steps them in parallel (nes-py
+    releases the GIL).
+
+    The emulator is deterministic, so an epsilon episode is the greedy episode until its first
+    random action that differs from the greedy one: with an epsilon-0 episode among them (the
+    first, the leader) the others follow it without emulating, drawing along its steps, and
+    begin from its save state where they part (``env.snapshot()``; a copy of its row if they never
+    do). At epsilon 0.02 that spares about 60 agent steps an episode. Returns per episode, in
+    order: reward, max_x_pos, flag_get and length, as :func:`evaluate`.
+    """
+    n, slots = int(envs[0].action_space.n), len(envs)
+    rows: list[dict | None] = [None] * len(epsilons)
+    obs = np.zeros((slots, *envs[0].observation_space.shape), envs[0].observation_space.dtype)
+    playing: list[dict | None] = [None] * slots  # each environment's episode, if any
+    leader = next((j for j, e in enumerate(epsilons) if e == 0), None) if params is not None else None
+    pending = deque(_Start(j) for j in range(len(epsilons)) if leader is None or j == leader)
+    followers = [j for j in range(len(epsilons)) if leader is not None and j != leader]
+
+    def begin(i: int, start: _Start) -> None:
+        obs[i], info = envs[i].reset() if start.snapshot is None else envs[i].restore(start.snapshot)
+        playing[i] = {"j": start.j, "reward": start.reward, "max_x": max(start.max_x, int(info["x_pos"])),
+                      "length": start.length, "action": start.action}
+
+    def draw(j: int, greedy: int | None) -> int:
+        explore = rngs[j].random() < epsilons[j]
+        return int(rngs[j].integers(n)) if explore else greedy
+
+    def step(i: int, action: int):
+        return envs[i].step(action)
+
+    while pending or any(playing):
+        for i in range(slots):
+            if playing[i] is None and pending:
+                begin(i, pending.popleft())
+        active = [i for i in range(slots) if playing[i] is not None]
+        greedy = {}
+        if any(playing[i]["action"] is None and epsilons[playing[i]["j"]] < 1 for i in active):
+            batch = np.zeros((_bucket(len(active), slots), *obs.shape[1:]), obs.dtype)
+            batch[: len(active)] = obs[active]
+            greedy = dict(zip(active, np.asarray(q_fn(params, batch)).argmax(axis=-1)[: len(active)].tolist()))
+        lead = next((i for i in active if playing[i]["j"] == leader), None)
+        if lead is not None:
+            e, snapshot = playing[lead], None
+            for j in list(followers):
+                action = draw(j, greedy[lead])
+                if action != greedy[lead]:  # it parts from the leader here, with this action
+                    snapshot = snapshot or envs[lead].snapshot()
+                    pending.append(_Start(j, snapshot, e["reward"], e["max_x"], e["length"], action))
+                    followers.remove(j)
+        actions = []
+        for i in active:
+            e = playing[i]
+            actions.append(e["action"] if e["action"] is not None else draw(e["j"], greedy.get(i)))
+            e["action"] = None
+        for i, (o, r, terminated, truncated, info) in zip(active, list((pool.map if pool else map)(step, active,
+                                                                                                    actions))):
+            e = playing[i]
+            obs[i] = o
+            e["reward"] += float(r)
+            e["max_x"], e["length"] = max(e["max_x"], int(info["x_pos"])), e["length"] + 1
+            if terminated or truncated:
+                rows[e["j"]] = {"reward": e["reward"], "max_x_pos": e["max_x"], "flag_get": bool(info["flag_get"]),
+                                "length": e["length"]}
+                playing[i] = None
+                if e["j"] == leader:  # who never parted played the leader's episode
+                    for j in followers:
+                        rows[j] = dict(rows[leader])
+                    followers = []
+    return rows

@@ -28,6 +28,7 @@ PRESETS: dict[str, dict] = {
         "replay": "frames",            # each frame once: 100,000 transitions in 0.75 GB instead of 5.6 GB
         "num_envs": 2,                 # two emulators, one per core, one batched forward pass
         "loop": "overlapped",          # act while the update runs (acting lags one update call)
+        "eval_every": 10_000,          # a greedy and 10 epsilon-0.02 episodes every 10k steps: the skill curve
     },
 }
 

@@ -45,6 +45,7 @@ class Progress:
     recent_wins: list = field(default_factory=list)
     envs: list = field(default_factory=list)  # an Episode per environment
     restarts: dict = field(default_factory=dict)  # the frontier restarts' archive and draws, if any
+    evaluations: dict = field(default_factory=dict)  # evaluation during training: rows, best, seconds
 
     @classmethod
     def from_dict(cls, values: dict) -> "Progress":

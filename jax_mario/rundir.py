@@ -9,6 +9,8 @@
         params.msgpack     the online params, the export (see checkpoint.load_params)
         checkpoint/        the full training state for exact resume
         evaluate.json      evaluations from the level start (bin/evaluate.py --save), by epsilon
+        evaluations.csv    a row per evaluation during training (--eval-every; jax_mario.evaluation)
+        best.msgpack       the params of the best of those evaluations, and best.json its row
 """
 
 from __future__ import annotations
@@ -84,14 +86,19 @@ def read_config(run_dir: Path) -> Config:
         raise CheckpointError(f"{path}: not a run's config ({e})") from None
 
 
-class EpisodeLog:
-    """episodes.csv, one flushed row an episode; on resume cut back to the checkpoint's rows."""
+EVAL_COLUMNS = ("agent_steps", "episodes", "wall_seconds", "greedy_flag", "greedy_max_x", "win_rate", "mean_max_x",
+                "best_max_x", "eval_seconds")
 
-    def __init__(self, run_dir: Path, keep_rows: int | None = None):
-        self.path = Path(run_dir) / "episodes.csv"
+
+class CsvLog:
+    """A CSV file of ``columns``, one flushed row at a time; on resume cut back to ``keep_rows`` rows
+    (the checkpoint's), so the rows a resumed run writes are those of a run that never stopped."""
+
+    def __init__(self, path: Path, columns: tuple[str, ...], keep_rows: int | None = None):
+        self.path, self.columns = Path(path), columns
         if keep_rows is None or not self.path.exists():
             with open(self.path, "w", newline="") as f:
-                csv.writer(f).writerow(CSV_COLUMNS)
+                csv.writer(f).writerow(columns)
         else:
             # Bytes, not text: reading text would turn the csv module's \r\n row ends into \n.
             lines = self.path.read_bytes().splitlines(keepends=True)[: keep_rows + 1]
@@ -100,22 +107,38 @@ class EpisodeLog:
         self._writer = csv.writer(self._file)
 
     def write(self, row: dict) -> None:
-        self._writer.writerow([row[c] for c in CSV_COLUMNS])
+        self._writer.writerow([row[c] for c in self.columns])
         self._file.flush()
 
     def close(self) -> None:
         self._file.close()
 
 
-def read_episodes(run_dir: Path) -> dict:
-    """episodes.csv as columns of floats."""
-    path = Path(run_dir) / "episodes.csv"
+def episode_log(run_dir: Path, keep_rows: int | None = None) -> CsvLog:
+    """episodes.csv, a row an episode."""
+    return CsvLog(Path(run_dir) / "episodes.csv", CSV_COLUMNS, keep_rows)
+
+
+def _read_csv(path: Path, columns: tuple[str, ...], run_dir: Path) -> dict:
     if not path.exists():
         raise CheckpointError(f"{path}: no such file (is {run_dir} a run directory?)")
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     # Logs written before frontier restarts lack their columns: every episode began at the level start.
-    return {c: [float(r[c]) if c in r else 0.0 for r in rows] for c in CSV_COLUMNS}
+    return {c: [float(r[c]) if c in r else 0.0 for r in rows] for c in columns}
+
+
+def read_episodes(run_dir: Path) -> dict:
+    """episodes.csv as columns of floats."""
+    return _read_csv(Path(run_dir) / "episodes.csv", CSV_COLUMNS, run_dir)
+
+
+def read_evaluations(run_dir: Path) -> dict:
+    """evaluations.csv (written with --eval-every) as columns of floats; CheckpointError without one."""
+    path = Path(run_dir) / "evaluations.csv"
+    if not path.exists():
+        raise CheckpointError(f"{path}: no such file (the run was trained without --eval-every?)")
+    return _read_csv(path, EVAL_COLUMNS, run_dir)
 
 
 EVALUATIONS = "evaluate.json"

@@ -33,6 +33,7 @@ from jax_mario import checkpoint, rundir
 from jax_mario.actors import ActorError, make_actors
 from jax_mario.components import make_environment, make_replay
 from jax_mario.config import Config
+from jax_mario.evaluation import make_evaluation
 from jax_mario.devices import acting_device, reserve_acting_device  # noqa: F401 (bin/ and tests import it here)
 from jax_mario.exploration import make_schedule, make_stepped_policy
 from jax_mario.batch import Batch
@@ -87,7 +88,9 @@ class Trainer:
         except BaseException:
             self.actors.close()
             raise
-        self.log = rundir.EpisodeLog(self.run_dir, self.p.csv_rows if resume else None)
+        self.log = rundir.episode_log(self.run_dir, self.p.csv_rows if resume else None)
+        self.evaluation = make_evaluation(config, self.run_dir, self.learner.apply_fn,
+                                          self.p.evaluations if resume else None)
         self.tb = SummaryWriter(logdir=str(self.run_dir / "tb"))
         self.stop_signal = None
         self._nonfinite = False
@@ -138,6 +141,7 @@ class Trainer:
             return
         self.p.wall = self._wall()
         self.p.restarts = self.restarts.state()
+        self.p.evaluations = self.evaluation.state()
         acting = self.acting if self.config.loop == "overlapped" else None
         checkpoint.save_checkpoint(self.run_dir, self.p.steps, self.learner, self.replay,
                                    dataclasses.asdict(self.p), {"obs": self.obs}, acting)
@@ -215,6 +219,14 @@ class Trainer:
         if c.loop == "sequential":
             self.acting = self.learner.params  # on the learner's device already
 
+    def _evaluate_if_due(self, before: int) -> None:
+        """Evaluation during training (jax_mario.evaluation), when agent steps ``before`` -> now reach it."""
+        if not self.evaluation.due(before, self.p.steps):
+            return
+        row = self.evaluation.evaluate(self.learner.params, self.p.steps, self.p.episodes, self._wall(), self.tb)
+        for e in self.p.envs:  # the pause is not the episodes' own time: their steps/s leave it out
+            e.wall += row["eval_seconds"]
+
     def _end_episode(self, i: int, info: dict, epsilon: float) -> bool:
         """Log environment i's finished episode; False if the loss went non-finite (the run stops)."""
         p = self.p
@@ -238,6 +250,7 @@ class Trainer:
     def close(self) -> None:
         """Close the episode log, TensorBoard writer and environments (:meth:`run` does, when it ends)."""
         self.log.close()
+        self.evaluation.close()
         try:
             self.tb.close()
         except OSError:  # a full disk: the events are lost, the checkpoint and episodes.csv are what count
@@ -265,6 +278,7 @@ class Trainer:
                     # Nothing of the failed step was applied: checkpoint the last full one.
                     failure = e
                     break
+                self._evaluate_if_due(before)
                 if p.steps // c.checkpoint_every > before // c.checkpoint_every:
                     self.save()
                     saved = p.steps

@@ -3,6 +3,7 @@
 On the corridor with small settings: a few hundred agent steps a call.
 """
 
+import csv
 import json
 
 import pytest
@@ -12,7 +13,7 @@ from jax_mario.bench_runs import parse_seeds
 from jax_mario.compare import main as compare_main
 from runs import rows
 
-TINY = ["learn", "--env", "corridor", "--seeds", "0", "--eval-episodes", "2", "--buffer-size", "300",
+TINY = ["learn", "--env", "corridor", "--seeds", "0", "--fresh-episodes", "2", "--buffer-size", "300",
         "--learning-starts", "60", "--no-progress", "--json"]
 
 
@@ -76,3 +77,45 @@ def test_a_run_is_trained_then_skipped_then_continued_and_another_config_refused
     # Another config in the same run directory is refused, naming what differs.
     code, _, err = bench(capsys, tmp_path, "--total-steps", "200", "--lr", "0.001")
     assert code == 1 and "lr 0.00025 there, 0.001 here" in err and err.count("\n") == 1
+
+
+def test_the_evaluation_curve_and_the_best_snapshot_are_reported_from_evaluations_csv(capsys, tmp_path):
+    code, res, _ = bench(capsys, tmp_path, "--total-steps", "400", "--eval-every", "40", "--learning-starts", "32",
+                         "--train-every", "2", "--target-every", "50", "--fresh-episodes", "5")
+    assert code == 0
+    (seed,) = res["seeds"]
+    run_dir = tmp_path / "learn-seed0"
+    with open(run_dir / "evaluations.csv", newline="") as f:
+        evals = list(csv.DictReader(f))
+    d = seed["during"]
+    assert d["evaluations"] == len(evals) == 10
+    cleared = [r for r in evals if r["greedy_flag"] == "1"]
+    assert cleared, "the corridor is learned within 400 agent steps"
+    assert d["first_greedy_clear"] == {"agent_steps": int(cleared[0]["agent_steps"]),
+                                       "episodes": int(cleared[0]["episodes"]),
+                                       "minutes": round(float(cleared[0]["wall_seconds"]) / 60, 2)}
+    fifty = [r for r in evals if float(r["win_rate"]) >= 0.5]
+    assert d["first_win_rate_50"]["agent_steps"] == int(fifty[0]["agent_steps"])
+    assert d["last5_win_rate"] == pytest.approx(sum(float(r["win_rate"]) for r in evals[-5:]) / 5)
+    assert d["last5_mean_max_x"] == pytest.approx(sum(float(r["mean_max_x"]) for r in evals[-5:]) / 5)
+    assert d["eval_seconds"] == pytest.approx(sum(float(r["eval_seconds"]) for r in evals))
+    assert d["eval_share"] == pytest.approx(d["eval_seconds"] / seed["train_seconds"])
+    best = json.loads((run_dir / "best.json").read_text())
+    assert seed["best"]["agent_steps"] == best["agent_steps"]
+    assert seed["best"]["chosen_by"] == {k: best[k] for k in ("win_rate", "mean_max_x", "greedy_flag")}
+    # The corridor's learned policy wins its fresh episodes too, and the greedy one; random seldom does.
+    assert seed["best"]["eval"]["episodes"] == 5 and seed["best"]["greedy"] == {"flag": True, "max_x_pos": 5}
+    assert seed["best"]["eval"]["win_rate"] >= 0.8 > seed["random"]["win_rate"]
+    assert res["greedy_clears_during"] == 1 and res["mean_best_win_rate"] == seed["best"]["eval"]["win_rate"]
+
+
+def test_a_run_without_evaluations_reports_none(capsys, tmp_path):
+    code, res, _ = bench(capsys, tmp_path, "--total-steps", "60")
+    assert code == 0
+    assert res["seeds"][0]["during"] is None and res["seeds"][0]["best"] is None and res["mean_best_win_rate"] is None
+
+
+def test_bad_fresh_episodes_exit_2(capsys, tmp_path):
+    with pytest.raises(SystemExit) as e:
+        bench_main(["learn", "--fresh-episodes", "0", "--run-root", str(tmp_path)])
+    assert e.value.code == 2 and "--fresh-episodes 0: must be >= 1" in capsys.readouterr().err

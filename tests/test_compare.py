@@ -15,7 +15,7 @@ def make_run(path, rows, variant="ddqn", seed=0, preset=None, total_steps=None):
     path.mkdir(parents=True)
     rundir.write_config(path, Config(variant=variant, seed=seed, env="corridor", total_steps=total_steps),
                         preset=preset)
-    log = rundir.EpisodeLog(path)
+    log = rundir.episode_log(path)
     for i, (steps, reward, max_x, flag, restarted) in enumerate(rows, 1):
         row = dict.fromkeys(rundir.CSV_COLUMNS, 0)
         row.update(episode=i, agent_steps=steps, reward=reward, max_x_pos=max_x, flag_get=flag, restarted=restarted)

@@ -1,0 +1,158 @@
+"""Evaluation during training, and the best snapshot (``--eval-every``).
+
+Dopamine and CleanRL judge an agent by episodes played apart from training; the most used
+Mario project keeps a model whenever its test episode reaches the flag. Here, at every
+``eval_every``-th agent step the online params play, from the level start, one greedy episode
+(epsilon 0: the deterministic emulator plays it the same way each time) and ``eval_episodes``
+at ``eval_epsilon`` (the paper's 0.02, section 5), on environments of their own: nothing of it
+enters the replay buffer or the training's counters, and its draws come from the run's seed and
+the step alone, so a resumed run writes the same rows as one that never stopped.
+
+Each evaluation is a row of ``evaluations.csv`` (rundir.EVAL_COLUMNS) and TensorBoard scalars
+under ``eval/``. An evaluation that beats every earlier one (win rate, then mean max x_pos)
+writes its params to ``best.msgpack`` and its row to ``best.json``. Choosing the best of many
+evaluations flatters it: the figure to report for a chosen snapshot is a fresh evaluation on
+other seeds (:data:`FRESH_STREAM`, bin/bench.py learn), never the episodes that chose it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import jax
+
+from jax_mario import rundir
+from jax_mario.checkpoint import save_params
+from jax_mario.chunkstore import atomic_write
+from jax_mario.components import make_environment
+from jax_mario.config import Config
+from jax_mario.evaluate import episode_rngs, play, summarize
+from jax_mario.networks import q_network
+
+# The streams of the evaluation draws: during training (with the step), and the fresh ones of a
+# chosen snapshot, which must not reuse the episodes that chose it.
+DURING_STREAM, FRESH_STREAM = 1, 2
+MAX_SLOTS = 16  # environments played in lockstep: one forward pass serves them all
+BEST, BEST_ROW = "best.msgpack", "best.json"
+
+
+def due(before: int, after: int, every: int | None) -> bool:
+    """Whether agent steps ``before`` -> ``after`` (one loop step, num_envs steps) reach a multiple of
+    ``every``: with several environments the evaluation falls on the first step at or past it."""
+    return every is not None and after // every > before // every
+
+
+def score(row: dict) -> tuple[float, float]:
+    """What makes one evaluation better than another: its win rate, then its mean max x_pos."""
+    return float(row["win_rate"]), float(row["mean_max_x"])
+
+
+def eval_row(agent_steps: int, episodes: int, wall: float, greedy: dict, explored: dict, seconds: float) -> dict:
+    """The evaluations.csv row of one evaluation: the greedy episode's row and the ``summarize``d
+    epsilon episodes, at training's agent step, episode count and wall seconds."""
+    return {"agent_steps": agent_steps, "episodes": episodes, "wall_seconds": round(wall, 3),
+            "greedy_flag": int(greedy["flag_get"]), "greedy_max_x": greedy["max_x_pos"],
+            "win_rate": explored["win_rate"], "mean_max_x": explored["mean_max_x_pos"],
+            "best_max_x": explored["max_max_x_pos"], "eval_seconds": round(seconds, 3)}
+
+
+class Players:
+    """Environments of their own and a thread pool, playing a params' episodes in lockstep
+    (jax_mario.evaluate.play); ``apply_fn`` defaults to the config's Q-network."""
+
+    def __init__(self, config: Config, slots: int, apply_fn=None):
+        self.envs = [make_environment(config) for _ in range(slots)]
+        self.pool = ThreadPoolExecutor(max_workers=min(slots, os.cpu_count() or 1))
+        self.num_actions = int(self.envs[0].action_space.n)
+        self.q_fn = jax.jit(apply_fn or q_network(self.num_actions, config.dueling).apply)
+
+    def play(self, params, epsilons: list[float], key: tuple[int, ...]) -> list[dict]:
+        return play(self.envs, self.q_fn, params, epsilons, episode_rngs(key, len(epsilons)), self.pool)
+
+    def fresh(self, params, episodes: int, epsilon: float, seed: int, which: int) -> tuple[dict, dict]:
+        """A fresh evaluation of chosen params (``which`` tells snapshots apart): the greedy episode
+        and ``episodes`` at ``epsilon`` on draws of their own (FRESH_STREAM), never those of the
+        evaluations that chose them; ``(greedy episode's row, summary of the others)``. Without
+        params, ``episodes`` of the uniformly random policy (and its first as the 'greedy' row)."""
+        epsilons = [1.0] * episodes if params is None else [0.0] + [epsilon] * episodes
+        played = self.play(params, epsilons, (seed, FRESH_STREAM, which))
+        return played[0], summarize(played if params is None else played[1:])
+
+    def close(self) -> None:
+        self.pool.shutdown()
+        for env in self.envs:
+            env.close()
+
+
+class NoEvaluation:
+    """Without --eval-every: never due, nothing kept."""
+
+    def due(self, before: int, after: int) -> bool:
+        return False
+
+    def state(self) -> dict:
+        return {}
+
+    def close(self) -> None:
+        pass
+
+
+class Evaluation(NoEvaluation):
+    """The evaluations of one run: when they fall, their rows, the best so far (see the module doc)."""
+
+    def __init__(self, config: Config, run_dir: Path, apply_fn, state: dict | None = None):
+        self.config, self.run_dir = config, Path(run_dir)
+        state = state or {}
+        self.rows = int(state.get("rows", 0))
+        self.best = state.get("best")  # the best row so far, or None
+        self.seconds = float(state.get("seconds", 0.0))  # all evaluations' wall seconds
+        self.players = Players(config, min(config.eval_episodes + 1, MAX_SLOTS), apply_fn)
+        keep = self.rows if state else None  # a resumed run cuts the file back to its checkpoint's rows
+        self.log = rundir.CsvLog(self.run_dir / "evaluations.csv", rundir.EVAL_COLUMNS, keep)
+
+    def due(self, before: int, after: int) -> bool:
+        return due(before, after, self.config.eval_every)
+
+    def evaluate(self, params, agent_steps: int, episodes: int, wall: float, tb=None) -> dict:
+        """Play the greedy episode and the epsilon ones; log the row; keep the params if best; the row."""
+        c = self.config
+        start = time.perf_counter()
+        played = self.players.play(params, [0.0] + [c.eval_epsilon] * c.eval_episodes,
+                                   (c.seed, DURING_STREAM, agent_steps))
+        row = eval_row(agent_steps, episodes, wall, played[0], summarize(played[1:]), time.perf_counter() - start)
+        self.log.write(row)
+        self.rows += 1
+        self.seconds += row["eval_seconds"]
+        if tb is not None:
+            for name in rundir.EVAL_COLUMNS[3:]:
+                tb.add_scalar(f"eval/{name}", row[name], agent_steps)
+        if self.best is None or score(row) > score(self.best):
+            # The params first: a best.json never names params that are not on disk.
+            save_params(self.run_dir / BEST, params)
+            atomic_write(self.run_dir / BEST_ROW, json.dumps(row, indent=1).encode())
+            self.best = row
+        return row
+
+    def state(self) -> dict:
+        return {"rows": self.rows, "best": self.best, "seconds": self.seconds}
+
+    def close(self) -> None:
+        self.log.close()
+        self.players.close()
+
+
+def make_evaluation(config: Config, run_dir: Path, apply_fn, state: dict | None = None):
+    """The run's evaluations (``state`` from its checkpoint on resume), or none without --eval-every."""
+    if config.eval_every is None:
+        return NoEvaluation()
+    return Evaluation(config, run_dir, apply_fn, state)
+
+
+def read_best(run_dir: Path) -> dict | None:
+    """best.json's row: the evaluation whose params best.msgpack holds; None if the run has none."""
+    path = Path(run_dir) / BEST_ROW
+    return json.loads(path.read_text()) if path.exists() else None

@@ -1,0 +1,194 @@
+"""Evaluation during training (--eval-every): the schedule, the rows, the best snapshot, resume."""
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import jax
+import numpy as np
+import pytest
+from flax import serialization
+
+from jax_mario import evaluation
+from jax_mario.cli import evaluate_main, train_main
+from jax_mario.config import Config
+from jax_mario.corridor import Corridor
+from jax_mario.env import make_env
+from jax_mario.evaluate import episode_rngs, play
+from jax_mario.networks import init_params, q_network
+from runs import ROOT, rows, untimed
+
+# The corridor, small and quick: it learns to walk right within a few hundred agent steps.
+CORRIDOR = ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",
+            "--learning-starts", "32", "--no-progress", "--seed", "1"]
+RIGHT, LEFT = 1, 0
+
+
+def constant_q(action: int):
+    """A hand-made Q-function whose greedy action is always ``action`` (of the corridor's two)."""
+    return lambda params, obs: jax.numpy.tile(jax.numpy.eye(2)[action], (obs.shape[0], 1))
+
+
+def corridor_oracle(epsilon: float, rng: np.random.Generator, greedy: int, length: int = 6, max_steps: int = 20):
+    """An episode of the corridor played by hand: each step a uniform draw, then the random action if it
+    explores (play's order of draws); the row play returns."""
+    pos, t, reward = 1, 0, 0.0
+    while True:
+        action = int(rng.integers(2)) if rng.random() < epsilon else greedy
+        pos, t = pos + (1 if action == RIGHT else -1), t + 1
+        if pos in (0, length - 1) or t >= max_steps:
+            reward = 1.0 if pos == length - 1 else 0.1 if pos == 0 else 0.0
+            return {"reward": reward, "flag_get": pos == length - 1, "length": t}
+
+
+def eval_rows(run_dir) -> list[dict]:
+    with open(run_dir / "evaluations.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def untimed_evals(run_dir) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in ("wall_seconds", "eval_seconds")} for r in eval_rows(run_dir)]
+
+
+def test_due_falls_on_the_first_step_at_or_past_each_multiple():
+    steps = list(range(0, 61, 3))  # three environments: the loop steps 3 agent steps at a time
+    hits = [b for a, b in zip(steps, steps[1:]) if evaluation.due(a, b, 10)]
+    assert hits == [12, 21, 30, 42, 51, 60]
+    assert not any(evaluation.due(a, b, None) for a, b in zip(steps, steps[1:]))
+
+
+@pytest.mark.parametrize("slots", [1, 3, 7])
+def test_play_matches_episodes_played_by_hand(slots):
+    epsilons = [0.0, 0.5, 0.5, 0.9, 1.0, 0.3, 0.5]
+    envs = [Corridor() for _ in range(slots)]
+    with ThreadPoolExecutor(2) as pool:
+        got = play(envs, constant_q(RIGHT), {}, epsilons, episode_rngs((7, 1, 40), len(epsilons)), pool)
+    want = [corridor_oracle(e, rng, RIGHT) for e, rng in zip(epsilons, episode_rngs((7, 1, 40), len(epsilons)))]
+    assert [{k: r[k] for k in ("reward", "flag_get", "length")} for r in got] == want
+    assert got[0] == {"reward": 1.0, "max_x_pos": 5, "flag_get": True, "length": 4}  # greedy: four steps right
+    assert len({r["length"] for r in got}) > 2  # the draws did matter
+
+
+def test_following_the_greedy_leader_plays_the_same_episodes_on_the_emulator():
+    """Epsilon episodes begin from the greedy episode's save state where they part from it; with no
+    epsilon-0 episode (1e-12 never explores) each plays from the level start. Same rows either way."""
+    net = q_network(5)
+    params = init_params(jax.random.key(3), 5)
+    envs = [make_env(stall_steps=30) for _ in range(3)]
+    q_fn = jax.jit(net.apply)
+    for env in envs:
+        env.reset()
+    led = play(envs, q_fn, params, [0.0, 0.1, 0.1, 0.1], episode_rngs((0, 1, 5), 4))
+    alone = play(envs, q_fn, params, [1e-12, 0.1, 0.1, 0.1], episode_rngs((0, 1, 5), 4))
+    for env in envs:
+        env.close()
+    assert led == alone
+    assert len({(r["length"], r["max_x_pos"]) for r in led}) > 1  # some parted from the greedy episode
+
+
+def test_rows_and_best_snapshot_of_hand_made_policies(tmp_path):
+    config = Config(env="corridor", eval_every=10, eval_episodes=4, eval_epsilon=0.0, seed=3)
+    policies = iter([LEFT, RIGHT, LEFT, RIGHT])
+    ev = evaluation.Evaluation(config, tmp_path, lambda params, obs: constant_q(params["a"])(params, obs))
+    try:
+        got = [ev.evaluate({"a": next(policies)}, 10 * k, k, 1.0 * k) for k in (1, 2, 3, 4)]
+    finally:
+        ev.close()
+    left = {"greedy_flag": 0, "greedy_max_x": 1, "win_rate": 0.0, "mean_max_x": 1.0, "best_max_x": 1}
+    right = {"greedy_flag": 1, "greedy_max_x": 5, "win_rate": 1.0, "mean_max_x": 5.0, "best_max_x": 5}
+    for row, want, k in zip(got, (left, right, left, right), (1, 2, 3, 4)):
+        assert {key: row[key] for key in want} == want
+        assert (row["agent_steps"], row["episodes"], row["wall_seconds"]) == (10 * k, k, k)
+    assert [int(r["agent_steps"]) for r in eval_rows(tmp_path)] == [10, 20, 30, 40]
+    # Best: the first right-walking one; the second only ties it.
+    assert evaluation.read_best(tmp_path)["agent_steps"] == 20
+    assert serialization.msgpack_restore((tmp_path / "best.msgpack").read_bytes()) == {"a": RIGHT}
+    assert ev.state() == {"rows": 4, "best": got[1], "seconds": pytest.approx(sum(r["eval_seconds"] for r in got))}
+
+
+def test_the_schedule_with_several_envs_and_updates_per_call_and_nothing_enters_training(tmp_path):
+    flags = [*CORRIDOR, "--num-envs", "3", "--updates-per-call", "2", "--total-steps", "60"]
+    assert train_main([*flags, "--run-dir", str(tmp_path / "plain")]) == 0
+    assert train_main([*flags, "--run-dir", str(tmp_path / "eval"), "--eval-every", "10"]) == 0
+    evals, episodes = eval_rows(tmp_path / "eval"), rows(tmp_path / "eval")
+    assert [int(r["agent_steps"]) for r in evals] == [12, 21, 30, 42, 51, 60]
+    # Each row counts the training episodes that ended by its step, and none of its own.
+    for r in evals:
+        assert int(r["episodes"]) == sum(int(e["agent_steps"]) <= int(r["agent_steps"]) for e in episodes)
+    assert untimed(episodes) == untimed(rows(tmp_path / "plain"))
+    assert (tmp_path / "eval" / "params.msgpack").read_bytes() == (tmp_path / "plain" / "params.msgpack").read_bytes()
+
+
+@pytest.fixture(scope="module")
+def learned(tmp_path_factory):
+    """A corridor run of 400 agent steps evaluated every 50, in one go."""
+    d = tmp_path_factory.mktemp("eval") / "one"
+    assert train_main([*CORRIDOR, "--run-dir", str(d), "--total-steps", "400", "--eval-every", "50",
+                       "--checkpoint-every", "100"]) == 0
+    return d
+
+
+def test_best_msgpack_holds_the_params_of_the_best_row(learned, tmp_path):
+    evals = eval_rows(learned)
+    scores = [(float(r["win_rate"]), float(r["mean_max_x"])) for r in evals]
+    first_best = evals[scores.index(max(scores))]
+    best = evaluation.read_best(learned)
+    assert best["agent_steps"] == int(first_best["agent_steps"]) and best["win_rate"] == 1.0
+    assert 50 < best["agent_steps"] < 400  # it learned during the run
+    # The run is deterministic: trained to that step alone, its params are best.msgpack.
+    assert train_main([*CORRIDOR, "--run-dir", str(tmp_path / "to-best"), "--total-steps",
+                       str(best["agent_steps"])]) == 0
+    assert (tmp_path / "to-best" / "params.msgpack").read_bytes() == (learned / "best.msgpack").read_bytes()
+
+
+def test_a_run_killed_between_evaluations_resumes_to_the_same_rows(learned, tmp_path):
+    d = tmp_path / "killed"
+    cmd = [sys.executable, str(ROOT / "bin" / "train.py"), *CORRIDOR, "--run-dir", str(d), "--total-steps", "400",
+           "--eval-every", "50", "--checkpoint-every", "100"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 180
+    # Past the checkpoint at step 100 and at least one evaluation after it: SIGKILL, no checkpoint of its own.
+    while time.time() < deadline and proc.poll() is None:
+        if (d / "checkpoint" / "latest").exists() and (d / "evaluations.csv").exists() and len(eval_rows(d)) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed_at = len(eval_rows(d))
+    assert killed_at >= 3
+    assert train_main(["--resume", str(d), "--no-progress"]) == 0
+    assert untimed_evals(d) == untimed_evals(learned)
+    assert untimed(rows(d)) == untimed(rows(learned))
+    for name in ("params.msgpack", "best.msgpack"):
+        assert (d / name).read_bytes() == (learned / name).read_bytes()
+    assert json.loads((d / "best.json").read_text())["agent_steps"] == evaluation.read_best(learned)["agent_steps"]
+
+
+def test_evaluate_plays_the_best_params(learned, capsys):
+    assert evaluate_main([str(learned), "--params", "best", "--episodes", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["win_rate"] == 1.0
+
+
+def test_evaluate_best_of_a_run_without_one(tmp_path, capsys):
+    d = tmp_path / "no-eval"
+    assert train_main([*CORRIDOR, "--run-dir", str(d), "--total-steps", "40"]) == 0
+    assert evaluate_main([str(d), "--params", "best"]) == 1
+    assert "best.msgpack" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--eval-every", "0"], "--eval-every: must be >= 1"),
+    (["--eval-episodes", "0"], "--eval-episodes: must be >= 1"),
+    (["--eval-epsilon", "1.5"], "--eval-epsilon: must be in [0, 1]"),
+    (["--eval-every", "often"], "--eval-every"),
+])
+def test_bad_evaluation_flags_exit_2(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        train_main([*argv, "--env", "corridor", "--run-dir", str(tmp_path / "x")])
+    assert e.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
