@@ -201,14 +201,17 @@ def plot_main(argv: list[str] | None = None) -> int:
                       "over agent steps")
     mode.add_argument("--trace", action="store_true", help="Q-values and actions along an episode, from "
                       "bin/evaluate.py --trace FILE.csv")
+    mode.add_argument("--evals", action="store_true", help="the evaluation curve: win rate and mean max x_pos of "
+                      "the evaluations during training (--eval-every) against agent steps, a line per variant")
     args = parser.parse_args(argv)
-    name = "deaths" if args.deaths else "curves" if args.curves else "trace" if args.trace else "figure1"
+    name = ("deaths" if args.deaths else "curves" if args.curves else "trace" if args.trace else
+            "evals" if args.evals else "figure1")
     output = Path(args.output or f"{name}.png")
     if args.window is not None and args.window < 1:
         parser.error("--window must be >= 1")
     if output.suffix.lower() not in (".png", ".pdf", ".svg"):
         parser.error(f"cannot write {output}: valid formats are .png, .pdf, .svg")
-    if name != "figure1" and len(args.paths) != 1:
+    if name not in ("figure1", "evals") and len(args.paths) != 1:
         parser.error(f"--{name} takes one path")
 
     try:
@@ -220,6 +223,13 @@ def plot_main(argv: list[str] | None = None) -> int:
                 print(f"{variant}: {c['runs']} run(s), {c['episodes']} episodes, last {window}: reward "
                       f"{c['reward'][-1]:.0f}, wins {c['win_percent'][-1]:.1f} % (episodes from the level start; "
                       f"{c['restarted_left_out']} restarted left out)")
+        elif name == "evals":
+            from jax_mario.plot import evaluation_curves
+
+            for variant, c in evaluation_curves([Path(r) for r in args.paths], output).items():
+                print(f"{variant}: {c['runs']} run(s) to {c['agent_steps'][-1]:,.0f} agent steps; last point: win "
+                      f"{c['win_percent'][-1]:.0f} %, mean max x_pos {c['mean_max_x'][-1]:.0f}; "
+                      f"{len(c['greedy_clears'])} greedy clear(s)")
         else:
             message = _diagnose(name, Path(args.paths[0]), output, args.window)
             if message is not None:

@@ -2,7 +2,9 @@
 
 Each run gets one score, from its training episodes that began at the level start only
 (restarted == 0, see jax_mario.episode_stats), or, for the eval_ metrics, from its evaluation
-after training (evaluate.json, written by ``bin/evaluate.py RUN_DIR --save``); runs are
+after training (evaluate.json, written by ``bin/evaluate.py RUN_DIR --save``), or, for the
+evals_ metrics and first_greedy_clear, from its evaluations during training (evaluations.csv,
+``--eval-every``, see jax_mario.eval_stats); runs are
 grouped by a Config field (or the preset) and each group is summarised as rliable does
 (Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice"): the interquartile
 mean (IQM) with a 95 % percentile bootstrap confidence interval, and the probability of
@@ -24,9 +26,12 @@ from jax_mario.cli import Parser, _fail
 from jax_mario.config import Config
 from jax_mario.episode_stats import by_steps, first_flag, from_start, passed
 from jax_mario.compare_figure import plot_groups, run_curves, shared_settings
-from jax_mario.rundir import read_config, read_episodes, read_evaluation, read_preset
+from jax_mario.eval_stats import evals_score
+from jax_mario.rundir import read_config, read_episodes, read_evaluation, read_evaluations, read_preset
 
-METRICS = ("win_rate", "max_x", "first_flag", "eval_win_rate", "eval_max_x")
+METRICS = ("win_rate", "max_x", "first_flag", "eval_win_rate", "eval_max_x", "evals_win_rate", "evals_max_x",
+           "first_greedy_clear")
+FIRSTS = ("first_flag", "first_greedy_clear")  # times to an event, censored without one: fewer steps are better
 COLUMNS = {"win_rate": "flag_get", "max_x": "max_x_pos"}  # the episodes.csv column each training metric reads
 GROUP_FIELDS = tuple(f.name for f in dataclasses.fields(Config)) + ("preset",)
 FORMATS = (".png", ".pdf", ".svg")
@@ -143,19 +148,24 @@ def summarize(groups: dict, metric: str, window: int, resamples: int = 10_000, s
         for y in out["groups"]:
             if x != y:
                 out["improvement"][f"{x}>{y}"] = improvement(
-                    out["groups"][x]["scores"], out["groups"][y]["scores"], metric == "first_flag")
+                    out["groups"][x]["scores"], out["groups"][y]["scores"], metric in FIRSTS)
     return out
 
 
 def _fmt(value: float, metric: str) -> str:
-    kind = metric.removeprefix("eval_")
-    return f"{value:.3f}" if kind == "win_rate" else f"{value:.1f}" if kind == "max_x" else f"{value:,.0f}"
+    return f"{value:.3f}" if metric.endswith("win_rate") else f"{value:.1f}" if metric.endswith("max_x") \
+        else f"{value:,.0f}"
 
 
 def _title(report: dict) -> str:
     metric = report["metric"]
     if metric == "first_flag":
         return f"{metric}: agent steps to the first flag (censored: no flag, counted at the steps the run trained)"
+    if metric == "first_greedy_clear":
+        return (f"{metric}: agent steps to the first evaluation whose greedy episode reached the flag (censored: "
+                "none did, counted at the steps the run trained)")
+    if metric.startswith("evals_"):
+        return f"{metric}: mean over the last {report['last']} evaluations during training (evaluations.csv)"
     if metric.startswith("eval_"):
         return f"{metric}: evaluation after training at epsilon {report['epsilon']:g} (evaluate.json)"
     return f"{metric} over the last {report['window']} training episodes"
@@ -163,7 +173,7 @@ def _title(report: dict) -> str:
 
 def format_report(report: dict) -> str:
     """The report as a title line, a Markdown table and a line "P(X > Y) = p" per ordered pair."""
-    metric, flag = report["metric"], report["metric"] == "first_flag"
+    metric, flag = report["metric"], report["metric"] in FIRSTS
     lines = [f"{_title(report)}; episodes from the level start only", "",
              "| group | runs | mean | IQM | 95 % CI |" + (" censored |" if flag else "") + " scores |",
              "|---|---:|---:|---:|---|" + ("---:|" if flag else "") + "---|"]
@@ -214,6 +224,15 @@ def window_table(windows: dict, every: int, metric: str) -> tuple[dict, list[str
     return {"every": every, "groups": means}, lines
 
 
+def _score(run_dir: Path, episodes: dict, args) -> tuple[float, bool]:
+    """One run's (score, censored) for ``args.metric``, from the file that metric reads."""
+    if args.metric.startswith("eval_"):
+        return eval_score(read_evaluation(run_dir, args.eval_epsilon), args.metric)
+    if args.metric.startswith("evals_") or args.metric == "first_greedy_clear":
+        return evals_score(read_evaluations(run_dir), args.metric, args.last, trained_steps(run_dir, episodes))
+    return run_score(episodes, args.metric, args.window, trained_steps(run_dir, episodes))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="compare.py", description="IQM with bootstrap confidence intervals and probability "
                     "of improvement over groups of runs (episodes from the level start only).")
@@ -224,6 +243,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--window", type=int, default=100, help="last W episodes from the start (default 100)")
     parser.add_argument("--eval-epsilon", type=float, default=0.02,
                         help="the saved evaluation the eval_ metrics read (default 0.02, the paper's)")
+    parser.add_argument("--last", type=int, default=5, metavar="K", help="the evals_ metrics: the last K "
+                        "evaluations during training (default 5)")
     parser.add_argument("--every", type=int, metavar="STEPS", help="also the metric per window of STEPS agent "
                         "steps of training (win_rate or max_x; from-start episodes ending in it)")
     parser.add_argument("--passed", metavar="X1,X2,...", help="also the share of the last W from-start "
@@ -235,8 +256,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.window < 1:
         parser.error("--window must be >= 1")
-    if args.resamples < 1:
-        parser.error("--resamples must be >= 1")
+    if args.resamples < 1 or args.last < 1:
+        parser.error("--resamples and --last must be >= 1")
     if args.every is not None and (args.every < 1 or args.metric not in COLUMNS):
         parser.error("--every must be >= 1 and needs --metric win_rate or max_x")
     try:
@@ -253,8 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     for d in run_dirs:
         try:
             name, episodes = group_name(d, args.group_by), read_episodes(d)
-            score = (eval_score(read_evaluation(d, args.eval_epsilon), args.metric) if args.metric.startswith("eval_")
-                     else run_score(episodes, args.metric, args.window, trained_steps(d, episodes)))
+            score = _score(d, episodes, args)
         except (CheckpointError, LearnError) as e:
             return _fail(str(e))
         except (ValueError, OSError) as e:
@@ -268,6 +288,8 @@ def main(argv: list[str] | None = None) -> int:
     report, table = summarize(groups, args.metric, args.window, args.resamples, args.seed), []
     if args.metric.startswith("eval_"):
         report["epsilon"] = args.eval_epsilon
+    if args.metric.startswith("evals_"):
+        report["last"] = args.last
     if args.every:
         report["windows"], table = window_table(windows, args.every, args.metric)
         table = [""] + table

@@ -58,3 +58,16 @@ def summary(evals: dict, train_wall: float, k: int = 5) -> dict:
         "eval_seconds": float(np.sum(evals["eval_seconds"])),
         "eval_share": eval_share(evals, train_wall),
     }
+
+
+def evals_score(evals: dict, metric: str, k: int, steps: int) -> tuple[float, bool]:
+    """(score, censored) of one run for bin/compare.py: evals_win_rate and evals_max_x, the mean win
+    rate or mean max x_pos of its last ``k`` evaluations; first_greedy_clear, the agent steps of the
+    first greedy clear, or, without one, the run's trained agent ``steps`` and censored = True.
+    ValueError for a run without evaluations."""
+    if not evals["agent_steps"]:
+        raise ValueError("no evaluations in evaluations.csv")
+    if metric == "first_greedy_clear":
+        hit = first_greedy_clear(evals)
+        return (float(hit["agent_steps"]), False) if hit else (float(steps), True)
+    return last_mean(evals, "win_rate" if metric == "evals_win_rate" else "mean_max_x", k), False

@@ -109,6 +109,7 @@ class Evaluation(NoEvaluation):
         state = state or {}
         self.rows = int(state.get("rows", 0))
         self.best = state.get("best")  # the best row so far, or None
+        self.last = state.get("last")  # the latest row, or None (the progress bar shows it)
         self.seconds = float(state.get("seconds", 0.0))  # all evaluations' wall seconds
         self.players = Players(config, min(config.eval_episodes + 1, MAX_SLOTS), apply_fn)
         keep = self.rows if state else None  # a resumed run cuts the file back to its checkpoint's rows
@@ -127,6 +128,7 @@ class Evaluation(NoEvaluation):
         self.log.write(row)
         self.rows += 1
         self.seconds += row["eval_seconds"]
+        self.last = row
         if tb is not None:
             for name in rundir.EVAL_COLUMNS[3:]:
                 tb.add_scalar(f"eval/{name}", row[name], agent_steps)
@@ -138,7 +140,7 @@ class Evaluation(NoEvaluation):
         return row
 
     def state(self) -> dict:
-        return {"rows": self.rows, "best": self.best, "seconds": self.seconds}
+        return {"rows": self.rows, "best": self.best, "last": self.last, "seconds": self.seconds}
 
     def close(self) -> None:
         self.log.close()

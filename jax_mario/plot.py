@@ -1,4 +1,4 @@
-"""The paper's Figure 1 from runs' episodes.csv.
+"""The paper's Figure 1 from runs' episodes.csv, and the evaluation curve from their evaluations.csv.
 
 Left: the episode reward as a moving average over ``window`` episodes (the paper: 500).
 Right: the percentage of episodes that reached the flag over the last ``window``.
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from jax_mario.episode_stats import from_start, restarted_mask
-from jax_mario.rundir import read_config, read_episodes
+from jax_mario.rundir import read_config, read_episodes, read_evaluations
 
 
 def trailing_mean(x, window: int) -> np.ndarray:
@@ -73,6 +73,64 @@ def figure1(run_dirs: list[Path], out: Path, window: int = 500) -> dict:
     for ax in (left, right):
         ax.grid(alpha=0.3)
         ax.legend()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return curves
+
+
+PAPER_DDQN_WIN_PERCENT = 50  # section 5: its DDQN beat 1-1 about one time in two after 10,000 episodes
+
+
+def evaluation_curves(run_dirs: list[Path], out: Path, resamples: int = 10_000, seed: int = 0) -> dict:
+    """The evaluation curve (evaluations.csv, --eval-every) into ``out``: the win rate at the
+    evaluation's epsilon and the mean max x_pos against agent steps, greedy clears marked; a line
+    per variant, several runs as their mean with a 95 % bootstrap band (compare_figure.band). Beside
+    it the paper's DDQN figure, about 50 % wins at epsilon 0.02 after 10,000 episodes (section 5).
+    Returns per variant: runs, agent steps, the mean curves and the greedy clears."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from jax_mario.compare_figure import band
+
+    groups: dict[str, list] = defaultdict(list)
+    epsilons, mario = set(), True
+    for d in run_dirs:
+        config, evals = read_config(d), read_evaluations(d)
+        epsilons.add(config.eval_epsilon)
+        mario = mario and config.env == "mario"
+        steps = np.asarray(evals["agent_steps"], float)
+        groups[config.variant].append((steps, 100 * np.asarray(evals["win_rate"], float),
+                                       np.asarray(evals["mean_max_x"], float),
+                                       steps[np.asarray(evals["greedy_flag"], float) != 0]))
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
+    curves = {}
+    for variant, runs in sorted(groups.items()):
+        if min(len(r[0]) for r in runs) == 0:
+            continue
+        grid, kinds = band([r[:3] for r in runs], resamples, seed)
+        label = variant if len(runs) == 1 else f"{variant} (mean of {len(runs)} runs, 95 % bootstrap band)"
+        for ax, (mean, low, high) in zip((left, right), kinds):
+            (line,) = ax.plot(grid, mean, label=label)
+            if len(runs) > 1:
+                ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.2)
+        clears = np.sort(np.concatenate([r[3] for r in runs]))
+        if len(clears):
+            left.plot(clears, np.full(len(clears), 102), "v", color=line.get_color(), ms=4,
+                      label=f"{variant}: greedy episode at the flag")
+        curves[variant] = {"runs": len(runs), "agent_steps": grid, "win_percent": kinds[0][0],
+                           "mean_max_x": kinds[1][0], "greedy_clears": clears}
+    left.axhline(PAPER_DDQN_WIN_PERCENT, color="gray", ls=":", label="paper's DDQN after 10,000 episodes (~50 %)")
+    eps = ", ".join(f"{e:g}" for e in sorted(epsilons))
+    left.set(title=f"Win rate of the evaluations at epsilon {eps}", xlabel="agent steps", ylabel="win %",
+             ylim=(-2, 106))
+    right.set(title="Mean max x_pos of the evaluations" + (" (the flag of 1-1: ~3,160)" if mario else ""),
+              xlabel="agent steps", ylabel="x_pos")
+    fig.suptitle("Evaluation during training, from the level start, on environments of its own", fontsize=10)
+    for ax in (left, right):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return curves

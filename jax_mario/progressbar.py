@@ -21,12 +21,16 @@ def bar_unit(total_steps: int | None) -> str:
 
 
 def postfix(steps_per_s: float, episodes: int, steps: int, recent_rewards: list, recent_wins: list,
-            epsilon: float) -> dict:
+            epsilon: float, evaluation: dict | None = None) -> dict:
     """The figures beside the bar: the agent steps per second since the last refresh, the count the
-    bar does not show, the reward and win rate of the last 100 from-start episodes, epsilon."""
-    return {"sps": f"{steps_per_s:.0f}", "ep": episodes, "steps": steps,
-            "R100": f"{np.mean(recent_rewards or [np.nan]):.0f}",
-            "win100": f"{100 * np.mean(recent_wins or [np.nan]):.0f}%", "eps": f"{epsilon:.3f}"}
+    bar does not show, the reward and win rate of the last 100 from-start episodes, epsilon, and the
+    latest evaluation during training, if any (its win rate, and its greedy episode's max x_pos)."""
+    figures = {"sps": f"{steps_per_s:.0f}", "ep": episodes, "steps": steps,
+               "R100": f"{np.mean(recent_rewards or [np.nan]):.0f}",
+               "win100": f"{100 * np.mean(recent_wins or [np.nan]):.0f}%", "eps": f"{epsilon:.3f}"}
+    if evaluation:
+        figures["eval"] = f"{100 * evaluation['win_rate']:.0f}%/x{evaluation['greedy_max_x']}"
+    return figures
 
 
 class ProgressBar:
@@ -39,15 +43,16 @@ class ProgressBar:
                         file=sys.stderr, unit_scale=self.unit == "step")
         self.last = (time.perf_counter(), p.steps, p.episodes)
 
-    def update(self, p, epsilon: float) -> None:
-        """Move the bar to where the loop's Progress ``p`` is, once per finished episode."""
+    def update(self, p, epsilon: float, evaluation: dict | None = None) -> None:
+        """Move the bar to where the loop's Progress ``p`` is, once per finished episode; ``evaluation``
+        is the latest evaluation during training's row, if any."""
         t, steps, episodes = self.last
         if p.episodes == episodes:
             return
         now = time.perf_counter()
         self.bar.update(p.steps - steps if self.unit == "step" else p.episodes - episodes)
         figures = postfix((p.steps - steps) / max(now - t, 1e-9), p.episodes, p.steps, p.recent_rewards,
-                          p.recent_wins, epsilon)
+                          p.recent_wins, epsilon, evaluation)
         figures.pop("steps" if self.unit == "step" else "ep")
         self.bar.set_postfix(figures)
         self.last = (now, p.steps, p.episodes)

@@ -292,7 +292,7 @@ def test_the_figure_names_the_settings_its_runs_share(tmp_path):
 @pytest.mark.parametrize("argv", [
     ["--group-by", "colour"], ["--window", "0"], ["--resamples", "0"], ["--metric", "reward"],
     ["--plot", "out.txt"], ["MISSING"], ["EMPTY"], ["--every", "0"], ["--metric", "first_flag", "--every", "10"],
-    ["--passed", "720,300"], ["--passed", "a"], ["--passed", "-5"], ["--passed", ""],
+    ["--passed", "720,300"], ["--passed", "a"], ["--passed", "-5"], ["--passed", ""], ["--last", "0"],
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, argv):
     run = wins_run(tmp_path / "run", [1])
@@ -311,3 +311,55 @@ def test_broken_config_exits_1_with_one_line(tmp_path, capsys):
     (run / "config.json").write_text("{not json")
     code, out, err = run_main(capsys, run)
     assert code == 1 and err.count("\n") == 1 and "config.json" in err
+
+
+def evals_run(path, rows, variant="ddqn", seed=0, total_steps=1000):
+    """A run with one training episode and an evaluations.csv of ``rows``: (agent_steps, greedy_flag, win_rate,
+    mean_max_x)."""
+    make_run(path, [(10, 0, 50, 0, 0)], variant=variant, seed=seed, total_steps=total_steps)
+    log = rundir.CsvLog(path / "evaluations.csv", rundir.EVAL_COLUMNS)
+    for steps, flag, win, x in rows:
+        log.write({"agent_steps": steps, "episodes": steps // 10, "wall_seconds": steps / 10, "greedy_flag": flag,
+                   "greedy_max_x": 3161 if flag else 1000, "win_rate": win, "mean_max_x": x, "best_max_x": x,
+                   "eval_seconds": 1.0})
+    log.close()
+    return path
+
+
+def test_evals_metrics_read_the_last_evaluations_during_training(tmp_path, capsys):
+    exp = tmp_path / "exp"
+    evals_run(exp / "ddqn-seed0", [(100, 0, 0.0, 500), (200, 1, 0.2, 900), (300, 0, 0.4, 1300), (400, 1, 0.6, 2000)])
+    evals_run(exp / "ddqn-seed1", [(100, 0, 0.1, 700), (200, 0, 0.1, 800)], seed=1)
+    evals_run(exp / "dqn-seed0", [(100, 0, 0.0, 400), (200, 0, 0.0, 450)], variant="dqn")
+    report = json.loads(run_main(capsys, exp, "--metric", "evals_win_rate", "--last", "3", "--json")[1])
+    assert report["last"] == 3
+    assert report["groups"]["ddqn"]["scores"] == [pytest.approx(0.4), pytest.approx(0.1)]  # (0.2+0.4+0.6)/3; both
+    assert report["improvement"]["ddqn>dqn"] == 1.0
+    code, out, _ = run_main(capsys, exp, "--metric", "evals_max_x")  # the last 5, all: (1175 + 750) / 2
+    assert code == 0 and "| ddqn | 2 | 962.5 | 962.5 |" in out and "last 5 evaluations" in out
+    # The first greedy clear: at 200 in seed 0; none in the others, censored at their budget (1,000).
+    report = json.loads(run_main(capsys, exp, "--metric", "first_greedy_clear", "--json", "--resamples", "100")[1])
+    assert report["groups"]["ddqn"]["scores"] == [200, 1000] and report["groups"]["ddqn"]["censored"] == 1
+    assert report["groups"]["dqn"]["scores"] == [1000] and report["groups"]["dqn"]["censored"] == 1
+    assert report["improvement"] == {"ddqn>dqn": 0.75, "dqn>ddqn": 0.25}  # fewer steps is better; 1,000 ties
+
+
+def test_evals_metrics_of_a_run_without_evaluations_are_one_line(tmp_path, capsys):
+    run = wins_run(tmp_path / "run", [1])
+    code, _, err = run_main(capsys, run, "--metric", "evals_win_rate")
+    assert code == 1 and err.count("\n") == 1 and "--eval-every" in err
+
+
+def test_plot_evals_draws_the_mean_of_runs(tmp_path, capsys):
+    from jax_mario.cli import plot_main
+    from jax_mario.plot import evaluation_curves
+
+    a = evals_run(tmp_path / "a", [(100, 0, 0.0, 500), (200, 1, 0.5, 1000)])
+    b = evals_run(tmp_path / "b", [(100, 0, 0.2, 700), (200, 0, 0.1, 800)], seed=1)
+    curves = evaluation_curves([a, b], tmp_path / "e.png", resamples=200)
+    c = curves["ddqn"]
+    assert c["runs"] == 2 and list(c["greedy_clears"]) == [200]
+    assert c["win_percent"][0] == pytest.approx(10) and c["win_percent"][-1] == pytest.approx(30)
+    assert c["mean_max_x"][0] == pytest.approx(600) and c["mean_max_x"][-1] == pytest.approx(900)
+    assert plot_main([str(a), str(b), "--evals", "-o", str(tmp_path / "f.png")]) == 0
+    assert (tmp_path / "f.png").stat().st_size > 10_000 and "1 greedy clear(s)" in capsys.readouterr().out

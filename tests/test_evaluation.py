@@ -107,7 +107,8 @@ def test_rows_and_best_snapshot_of_hand_made_policies(tmp_path):
     # Best: the first right-walking one; the second only ties it.
     assert evaluation.read_best(tmp_path)["agent_steps"] == 20
     assert serialization.msgpack_restore((tmp_path / "best.msgpack").read_bytes()) == {"a": RIGHT}
-    assert ev.state() == {"rows": 4, "best": got[1], "seconds": pytest.approx(sum(r["eval_seconds"] for r in got))}
+    assert ev.state() == {"rows": 4, "best": got[1], "last": got[3],
+                          "seconds": pytest.approx(sum(r["eval_seconds"] for r in got))}
 
 
 def test_the_schedule_with_several_envs_and_updates_per_call_and_nothing_enters_training(tmp_path):

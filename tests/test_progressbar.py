@@ -13,6 +13,9 @@ def test_the_budget_picks_the_unit():
 def test_postfix_figures():
     f = postfix(123.4, 7, 900, [10.0, 20.0], [0, 1, 1, 0], 0.25)
     assert f == {"sps": "123", "ep": 7, "steps": 900, "R100": "15", "win100": "50%", "eps": "0.250"}
+    # With evaluation during training: the latest one's win rate and greedy max x_pos.
+    f = postfix(123.4, 7, 900, [10.0], [0], 0.25, {"win_rate": 0.3, "greedy_max_x": 2471})
+    assert f["eval"] == "30%/x2471"
 
 
 def final_line(err: str) -> str:
