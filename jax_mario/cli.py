@@ -203,6 +203,8 @@ def plot_main(argv: list[str] | None = None) -> int:
                       "bin/evaluate.py --trace FILE.csv")
     mode.add_argument("--evals", action="store_true", help="the evaluation curve: win rate and mean max x_pos of "
                       "the evaluations during training (--eval-every) against agent steps, a line per variant")
+    parser.add_argument("--until", type=int, metavar="STEPS", help="--deaths: only the episodes that ended by "
+                        "agent step STEPS (a longer run's death map at 300k, say)")
     args = parser.parse_args(argv)
     name = ("deaths" if args.deaths else "curves" if args.curves else "trace" if args.trace else
             "evals" if args.evals else "figure1")
@@ -211,6 +213,8 @@ def plot_main(argv: list[str] | None = None) -> int:
         parser.error("--window must be >= 1")
     if output.suffix.lower() not in (".png", ".pdf", ".svg"):
         parser.error(f"cannot write {output}: valid formats are .png, .pdf, .svg")
+    if args.until is not None and (not args.deaths or args.until < 1):
+        parser.error("--until needs --deaths and must be >= 1")
     if name not in ("figure1", "evals") and len(args.paths) != 1:
         parser.error(f"--{name} takes one path")
 
@@ -231,7 +235,7 @@ def plot_main(argv: list[str] | None = None) -> int:
                       f"{c['win_percent'][-1]:.0f} %, mean max x_pos {c['mean_max_x'][-1]:.0f}; "
                       f"{len(c['greedy_clears'])} greedy clear(s)")
         else:
-            message = _diagnose(name, Path(args.paths[0]), output, args.window)
+            message = _diagnose(name, Path(args.paths[0]), output, args.window, args.until)
             if message is not None:
                 return _fail(message)
     except CheckpointError as e:
@@ -240,7 +244,7 @@ def plot_main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _diagnose(name: str, path: Path, output: Path, window: int | None) -> str | None:
+def _diagnose(name: str, path: Path, output: Path, window: int | None, until: int | None = None) -> str | None:
     """Draw one of plot.py's diagnostics; return an error message, or None."""
     from jax_mario import diagnostics
 
@@ -259,7 +263,7 @@ def _diagnose(name: str, path: Path, output: Path, window: int | None) -> str | 
         if config.env == "mario":
             log = (lambda m: print(m, file=sys.stderr))
             strip = cached_level_strip(config.world, config.stage, path.parent / ".level-cache", log)
-        summary = diagnostics.death_map(path, output, strip)
+        summary = diagnostics.death_map(path, output, strip, until=until)
         print(f"{summary['episodes']} episodes from the level start, {summary['flags']} flags "
               f"({summary['restarted_episodes']} restarted, {summary['restarted_flags']} of them at the flag); "
               f"most common end x_pos (32-px bins, episodes): {summary['most_common_end_x']}")

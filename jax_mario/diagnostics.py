@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario.episode_stats import restarted_mask
+from jax_mario.episode_stats import restarted_mask, select
 from jax_mario.plot import trailing_mean
 from jax_mario.rundir import read_config, read_episodes
 
@@ -30,8 +30,10 @@ def _pyplot():
     return plt
 
 
-def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: int = 20) -> dict:
-    """Where episodes end (end_x_pos), in ``bins`` groups of episodes over training, under the level.
+def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: int = 20,
+              until: int | None = None) -> dict:
+    """Where episodes end (end_x_pos), in ``bins`` groups of episodes over training, under the level;
+    with ``until``, only the episodes that ended by that agent step (a long run read at 300k, say).
 
     The heat map, the red and green bars and the summary's ``episodes``, ``flags`` and
     ``most_common_end_x`` are of the episodes from the level start; restarted episodes
@@ -40,6 +42,8 @@ def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: i
     """
     plt = _pyplot()
     ep = read_episodes(run_dir)
+    if until is not None:
+        ep = select(ep, np.asarray(ep["agent_steps"]) <= until)
     all_end_x, restarted = np.asarray(ep["end_x_pos"]), restarted_mask(ep)
     all_flag = np.asarray(ep["flag_get"], bool)
     end_x, flag = all_end_x[~restarted], all_flag[~restarted]

@@ -31,6 +31,21 @@ def test_death_map_counts_where_episodes_end(corridor_run, tmp_path):
     assert plot_main(["--deaths", str(corridor_run), "-o", str(tmp_path / "d2.png")]) == 0
 
 
+def test_death_map_until_counts_the_episodes_ended_by_then(corridor_run, tmp_path, capsys):
+    with open(corridor_run / "episodes.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    by_150 = [r for r in rows if int(r["agent_steps"]) <= 150]
+    assert 0 < len(by_150) < len(rows)
+    summary = diagnostics.death_map(corridor_run, tmp_path / "d.png", until=150)
+    assert summary["episodes"] == len(by_150) and summary["flags"] == sum(r["flag_get"] == "1" for r in by_150)
+    assert plot_main(["--deaths", str(corridor_run), "--until", "150", "-o", str(tmp_path / "d3.png")]) == 0
+    assert f"{len(by_150)} episodes from the level start" in capsys.readouterr().out
+    for argv in (["--until", "150"], ["--deaths", "--until", "0"]):
+        with pytest.raises(SystemExit) as e:
+            plot_main([str(corridor_run), *argv])
+        assert e.value.code == 2
+
+
 def test_training_curves(corridor_run, tmp_path, capsys):
     out = tmp_path / "curves.png"
     assert plot_main(["--curves", str(corridor_run), "-o", str(out), "--window", "5"]) == 0

@@ -121,6 +121,8 @@ def test_the_schedule_with_several_envs_and_updates_per_call_and_nothing_enters_
     for r in evals:
         assert int(r["episodes"]) == sum(int(e["agent_steps"]) <= int(r["agent_steps"]) for e in episodes)
     assert untimed(episodes) == untimed(rows(tmp_path / "plain"))
+    events = b"".join(f.read_bytes() for f in (tmp_path / "eval" / "tb").glob("events.out.tfevents.*"))
+    assert all(f"eval/{name}".encode() in events for name in ("win_rate", "mean_max_x", "greedy_max_x"))
     assert (tmp_path / "eval" / "params.msgpack").read_bytes() == (tmp_path / "plain" / "params.msgpack").read_bytes()
 
 
