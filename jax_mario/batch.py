@@ -17,6 +17,8 @@ class Batch(NamedTuple):
     ``horizon`` is how many rewards ``reward`` sums (n-step returns): the bootstrap is
     discounted by gamma ** horizon. One-step transitions have horizon 1. ``weight`` holds
     importance-sampling weights (prioritized replay) for the Huber loss; None is uniform.
+    ``demo`` marks the samples drawn from a demonstration (1.0, else 0.0), the only ones the
+    large-margin loss applies to (DQfD); None when no demonstration is replayed.
     The learner's jitted functions receive it as a pytree of arrays.
     """
 
@@ -27,3 +29,4 @@ class Batch(NamedTuple):
     done: np.ndarray
     horizon: np.ndarray
     weight: np.ndarray | None = None
+    demo: np.ndarray | None = None

@@ -43,6 +43,8 @@ class LearnerState(train_state.TrainState):
     gamma: float = struct.field(pytree_node=False)
     target_every: int = struct.field(pytree_node=False)
     huber_delta: float = struct.field(pytree_node=False)
+    margin: float = struct.field(pytree_node=False, default=0.8)
+    margin_weight: float = struct.field(pytree_node=False, default=0.0)
 
 
 def bootstrap_target(next_q_online, next_q_target, reward, done, gamma, double: bool):
@@ -61,6 +63,18 @@ def huber(td_error, delta: float = 1.0):
     return optax.huber_loss(td_error, delta=delta)
 
 
+def large_margin_loss(q_values, demo_actions, margin: float = 0.8):
+    """DQfD's supervised loss (Hester et al. 2018, equation 2), per sample:
+    J_E = max_a [Q(s, a) + l(a_E, a)] - Q(s, a_E), l(a_E, a) = ``margin`` for a != a_E and 0 for a_E.
+
+    Shapes (B, A) and (B,) -> (B,). Zero exactly where the demonstrated action's value leads
+    every other action's by at least the margin; never negative (a = a_E is in the max).
+    """
+    penalty = margin * (1.0 - jax.nn.one_hot(demo_actions, q_values.shape[-1], dtype=q_values.dtype))
+    q_demo = jnp.take_along_axis(q_values, demo_actions[:, None].astype(jnp.int32), axis=-1)[:, 0]
+    return jnp.max(q_values + penalty, axis=-1) - q_demo
+
+
 @functools.lru_cache(maxsize=None)
 def adam(lr: float) -> optax.GradientTransformation:
     """optax Adam, one object per learning rate so that jitted updates are traced once."""
@@ -76,10 +90,13 @@ def create_state(
     target_every: int = 5000,
     huber_delta: float = 1.0,
     dueling: bool = False,
+    margin: float = 0.8,
+    margin_weight: float = 0.0,
 ) -> LearnerState:
     """A fresh learner: He-initialised params from ``key``, target params equal to them, Adam.
 
     ``dueling`` picks the dueling head of Wang et al. (2016), equation (9), over the paper's.
+    ``margin_weight`` > 0 adds :func:`large_margin_loss` on demonstration samples (DQfD).
     """
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}: valid choices are {', '.join(map(repr, VARIANTS))}")
@@ -93,6 +110,8 @@ def create_state(
         gamma=gamma,
         target_every=target_every,
         huber_delta=huber_delta,
+        margin=margin,
+        margin_weight=margin_weight,
     )
 
 
@@ -112,13 +131,18 @@ def loss_fn(params, state: LearnerState, batch: Batch, y: jax.Array):
     """Mean Huber loss of Q(s, a; params) against the targets y, and the taken actions' Q.
 
     With importance weights w (Schaul et al. 2016, Algorithm 1, line 12) the mean is of
-    w_i times each sample's loss; without them, of the losses alone (the paper).
+    w_i times each sample's loss; without them, of the losses alone (the paper). With a
+    ``margin_weight`` and demonstration samples (``batch.demo``), DQfD's J = J_DQ + lambda J_E:
+    the large-margin loss of the demonstration samples, summed and divided by the batch size
+    (zero for the agent's own samples), the demonstrated action being the one taken.
     """
     q = state.apply_fn(params, batch.obs)
     q_taken = jnp.take_along_axis(q, batch.action[:, None].astype(jnp.int32), axis=-1)[:, 0]
     losses = huber(q_taken - y, state.huber_delta)
     if batch.weight is not None:
         losses = batch.weight * losses
+    if state.margin_weight > 0 and batch.demo is not None:
+        losses = losses + state.margin_weight * batch.demo * large_margin_loss(q, batch.action, state.margin)
     return losses.mean(), q_taken
 
 
