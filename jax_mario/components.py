@@ -1,14 +1,20 @@
 """The pieces a :class:`jax_mario.config.Config` names, built for the Trainer, evaluation and the
-benchmarks alike: its environment and its replay buffer (host-side: no JAX here)."""
+benchmarks alike: its environment, its demonstration, its replay buffer and its episode starts
+(host-side: no JAX here)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from jax_mario.config import Config
 from jax_mario.corridor import Corridor
+from jax_mario.demo import Demo, cached_demo
+from jax_mario.demo_replay import DemoReplay, fill_store
 from jax_mario.env import make_env
 from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.priority import PrioritizedReplay
 from jax_mario.replay import ReplayBuffer
+from jax_mario.restarts import make_restarts
 
 
 def make_environment(config: Config, render_mode: str | None = None):
@@ -19,14 +25,53 @@ def make_environment(config: Config, render_mode: str | None = None):
                     config.frame_stack, config.stall_steps, render_mode)
 
 
-def make_replay(config: Config, obs_shape: tuple[int, ...]):
-    """The replay buffer a config names; ``auto`` stores frames once above 100,000 transitions."""
+def make_demo(config: Config, cache_dir: Path, progress=None) -> tuple[Demo | None, bool]:
+    """The demonstration a config names, and whether it came from the cache: none; on Mario the
+    search's path (jax_mario.demo, made once per world, stage, action set, frame skip and reward in
+    ``cache_dir``); on the corridor its one shortest path. ValueError if the search found no way
+    to the flag."""
+    if config.demo == "none":
+        return None, False
+    if config.env == "corridor":
+        path = Corridor(frame_stack=config.frame_stack).solution()
+        return Demo(0, 0, "corridor", 1, "corridor", path, list(range(2, len(path) + 2)), [0.0] * (len(path) - 1)
+                    + [1.0], True, 0.0), False
+    demo, cached = cached_demo(cache_dir, config.world, config.stage, config.actions, config.reward,
+                               config.frame_skip, progress)
+    if not demo.flag:
+        raise ValueError(f"--demo search: the search of {config.world}-{config.stage} stopped at x_pos "
+                         f"{max(demo.x_pos, default=0)} without reaching the flag")
+    return demo, cached
+
+
+def make_replay(config: Config, obs_shape: tuple[int, ...], demo: Demo | None = None):
+    """The replay buffer a config names; ``auto`` stores frames once above 100,000 transitions. With a
+    demonstration, its store beside it (jax_mario.demo_replay), filled through the config's environment."""
     kind = config.replay
     if kind == "auto":
         kind = "frames" if config.buffer_size > 100_000 else "stacks"
     cls = FrameReplayBuffer if kind == "frames" else ReplayBuffer
     buffer = cls(config.buffer_size, obs_shape, config.seed, config.n_step, config.gamma)
-    if config.priority == "none":
+    if config.priority != "none":
+        buffer = PrioritizedReplay(buffer, config.priority_alpha, config.priority_beta, config.beta_steps,
+                                   config.priority_eps)
+    if demo is None:
         return buffer
-    return PrioritizedReplay(buffer, config.priority_alpha, config.priority_beta, config.beta_steps,
-                             config.priority_eps)
+    env = make_environment(config)
+    try:
+        store = fill_store(env, demo.actions, config.seed + 1, config.n_step, config.gamma)
+    finally:
+        env.close()
+    return DemoReplay(buffer, store, config.demo_share)
+
+
+def make_starts(config: Config, demo: Demo | None = None):
+    """Where a config's episodes start: the level start, the frontier archive, or the backward
+    curriculum over the demonstration (jax_mario.backward)."""
+    if config.restarts == "backward":
+        from jax_mario.backward import BackwardRestarts
+
+        return BackwardRestarts(demo.actions, config.num_envs, config.restart_prob, config.seed, config.backward_first,
+                                config.backward_stride, config.backward_rate, config.backward_window)
+    return make_restarts(config.restarts, config.num_envs, config.restart_prob, config.restart_cell,
+                         config.restart_every, config.seed, config.restart_weights, config.restart_reach)

@@ -23,6 +23,7 @@ ENVIRONMENTS = ("mario", "corridor")
 REPLAYS = ("auto", "stacks", "frames")
 LOOPS = ("overlapped", "sequential")
 PRIORITIES = ("none", "proportional")
+DEMOS = ("none", "search")
 
 
 def _opt(default, help: str, choices=None, type=None):
@@ -85,10 +86,13 @@ class Config:
     priority_beta_steps: int | None = _opt(None, "agent steps over which beta reaches 1 (default: --total-steps, "
                                            "the first of a run continued to more; 1,000,000 without one)", type=int)
     priority_eps: float = _opt(1e-6, "prioritized replay: added to |TD error| so no transition has priority 0")
-    restarts: str = _opt("none", "episode starts: none (the level start, the paper) or frontier (with "
+    restarts: str = _opt("none", "episode starts: none (the level start, the paper), frontier (with "
                          "--restart-prob, from a cell of an archive of states reached before, Go-Explore's "
-                         "return-then-explore)", RESTARTS)
-    restart_prob: float = _opt(0.5, "frontier restarts: probability that an episode starts from the archive")
+                         "return-then-explore) or backward (with --restart-prob, from the demonstration's state "
+                         "at a step moved back as the agent succeeds from it, Salimans & Chen 2018; needs --demo)",
+                         RESTARTS)
+    restart_prob: float = _opt(0.5, "frontier and backward restarts: probability that an episode starts from the "
+                               "archive or the demonstration")
     restart_cell: int = _opt(32, "frontier restarts: width in x_pos pixels of an archive cell")
     restart_every: int = _opt(8, "frontier restarts: agent steps between save points of an episode")
     restart_weights: str = _opt("count", "frontier restarts: how a cell is drawn: count (Go-Explore: rarely "
@@ -99,6 +103,20 @@ class Config:
     restart_reach: int = _opt(256, "difficulty weights: x_pos pixels past its start cell (or the flag) that make "
                               "a restarted episode a success; failure weights: how far before a failure a "
                               "cell is drawn for it")
+    # -- a demonstration (Go-Explore's second phase, DQfD): off by default ------------------------
+    demo: str = _opt("none", "none, or search: a path from the level start to the flag found by a beam search on "
+                     "the run's own environment (jax_mario.demo; cached beside the run directory), replayed at "
+                     "--demo-share of every batch", DEMOS)
+    demo_share: float = _opt(0.25, "with --demo: the share of every batch drawn from the demonstration's store")
+    demo_margin: float = _opt(0.8, "with --demo: the large-margin loss's margin l (DQfD: 0.8)")
+    demo_margin_weight: float = _opt(1.0, "with --demo: the large-margin loss's weight on demonstration samples "
+                                     "(DQfD: 1.0; 0 turns it off)")
+    demo_pretrain: int = _opt(0, "with --demo: updates on demonstration samples alone before the first episode "
+                              "(DQfD pre-trains)")
+    backward_first: int = _opt(10, "backward restarts: the first start, in agent steps before the demonstration's end")
+    backward_stride: int = _opt(10, "backward restarts: agent steps the start moves back by")
+    backward_rate: float = _opt(0.5, "backward restarts: the flag rate from the current start that moves it back")
+    backward_window: int = _opt(10, "backward restarts: episodes from the current start that rate is taken over")
     # -- acting ------------------------------------------------------------------------------------
     num_envs: int = _opt(1, "environments stepped in parallel, each agent step of each one counted (the paper: 1)")
     actors: str = _opt("threads", "how several environments run: threads (nes-py releases the GIL) or one "
@@ -126,7 +144,8 @@ class Config:
         for name in ("frame_skip", "frame_stack", "episodes", "batch_size", "target_every", "train_every", "n_step",
                      "updates_per_call",
                      "num_envs", "buffer_size", "checkpoint_every", "epsilon_steps", "restart_cell",
-                     "restart_every", "restart_reach", "eval_episodes"):
+                     "restart_every", "restart_reach", "eval_episodes", "backward_first", "backward_stride",
+                     "backward_window"):
             _require(name, getattr(self, name) >= 1, "must be >= 1")
         for name in ("stall_steps", "total_steps", "priority_beta_steps", "eval_every"):
             value = getattr(self, name)
@@ -144,6 +163,13 @@ class Config:
         _require("priority_eps", self.priority_eps > 0, "must be > 0")
         _require("restart_prob", 0 <= self.restart_prob <= 1, "must be in [0, 1]")
         _require("dueling", isinstance(self.dueling, bool), "must be true or false")
+        _require("demo_share", 0 <= self.demo_share < 1, "must be in [0, 1)")
+        _require("demo_margin", self.demo_margin >= 0, "must be >= 0")
+        _require("demo_margin_weight", self.demo_margin_weight >= 0, "must be >= 0")
+        _require("demo_pretrain", self.demo_pretrain >= 0, "must be >= 0")
+        _require("backward_rate", 0 < self.backward_rate <= 1, "must be in (0, 1]")
+        _require("restarts", self.restarts != "backward" or self.demo != "none",
+                 "backward starts from a demonstration: give --demo search too")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -72,6 +72,10 @@ class Corridor(gym.Env):
         truncated = not terminated and self.t >= self.max_steps
         return self._observe(reset=False), reward, terminated, truncated, self._info(reward)
 
+    def solution(self) -> list[int]:
+        """The shortest way to the goal, ``length - 2`` moves right: the corridor's demonstration."""
+        return [ACTIONS.index("right")] * (self.length - 2)
+
     def snapshot(self) -> tuple:
         """The state between steps (position, step count, frame stack), for frontier restarts."""
         return self.pos, self.t, self._stack.copy()

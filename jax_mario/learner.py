@@ -182,3 +182,14 @@ def update_many(state: LearnerState, batches: Batch) -> tuple[LearnerState, dict
     XLA:CPU runs the convolutions inside a rolled while loop about 12x slower.
     """
     return jax.lax.scan(update, state, batches, unroll=True)
+
+
+def pretrain(state: LearnerState, sample, batch_size: int, updates: int) -> tuple[LearnerState, float]:
+    """DQfD's pre-training phase (Hester et al. 2018, Algorithm 1, lines 2-5): ``updates`` updates on
+    batches ``sample(batch_size)`` of the demonstration alone, before any interaction; the state and
+    the last update's loss."""
+    loss = float("nan")
+    for _ in range(updates):
+        state, metrics = update(state, sample(batch_size))
+        loss = metrics["loss"]
+    return state, float(loss)

@@ -31,16 +31,15 @@ from tensorboardX import SummaryWriter
 
 from jax_mario import checkpoint, rundir
 from jax_mario.actors import ActorError, make_actors
-from jax_mario.components import make_environment, make_replay
+from jax_mario.components import make_demo, make_environment, make_replay, make_starts
 from jax_mario.config import Config
 from jax_mario.evaluation import make_evaluation
 from jax_mario.devices import acting_device, reserve_acting_device  # noqa: F401 (bin/ and tests import it here)
 from jax_mario.exploration import make_schedule, make_stepped_policy
 from jax_mario.batch import Batch
-from jax_mario.learner import create_state, update, update_many
+from jax_mario.learner import create_state, pretrain, update, update_many
 from jax_mario.progress import METRICS, Episode, Progress, all_finite, episode_row, metric_rows
 from jax_mario.progressbar import ProgressBar
-from jax_mario.restarts import make_restarts
 
 
 def epsilon_at(config: Config, schedule, p: Progress) -> float:
@@ -62,19 +61,19 @@ class Trainer:
         init_key, act_key = jax.random.split(key)
         self.learner = create_state(init_key, num_actions, config.variant, config.lr,
                                     config.gamma, config.target_every, config.huber_delta,
-                                    dueling=config.dueling)
+                                    dueling=config.dueling, margin=config.demo_margin,
+                                    margin_weight=config.demo_margin_weight if config.demo != "none" else 0.0)
         self.act_device = acting_device(config.loop)
         self.act_key = jax.device_put(act_key, self.act_device)
         self.acting = jax.device_put(self.learner.params, self.act_device)  # what the actors act on
-        self.replay = make_replay(config, obs_shape)
+        self.demo = self._demonstration()
+        self.replay = make_replay(config, obs_shape, self.demo)
         self.act = make_stepped_policy(self.learner.apply_fn)
         self.schedule = make_schedule(config.epsilon_schedule, config.epsilon_start, config.epsilon_end,
                                       config.epsilon_decay, config.epsilon_steps)
         self.actors = make_actors(config.actors, functools.partial(make_environment, config), config.num_envs,
                                   obs_shape)
-        self.restarts = make_restarts(config.restarts, config.num_envs, config.restart_prob, config.restart_cell,
-                                      config.restart_every, config.seed, config.restart_weights,
-                                      config.restart_reach)
+        self.restarts = make_starts(config, self.demo)
         try:
             self.p = Progress(envs=[Episode(start_x_pos=self.level_start_x) for _ in range(config.num_envs)])
             self.obs = self.actors.reset(seed=config.seed)
@@ -96,6 +95,15 @@ class Trainer:
         self._nonfinite = False
         self._pending = []  # metrics of the update calls not yet brought to the host
         self._t0, self._wall0 = time.perf_counter(), self.p.wall
+
+    def _demonstration(self):
+        """The config's demonstration (jax_mario.demo), searched for or read from the cache beside the
+        run directory; None without --demo."""
+        demo, cached = make_demo(self.config, self.run_dir.parent / ".demo-cache", lambda m: print(m, file=sys.stderr))
+        if demo is not None:
+            how = "from the cache" if cached else f"found by search in {demo.search_seconds:.0f} s"
+            print(f"demonstration: {len(demo)} agent steps to the flag, {how}", file=sys.stderr)
+        return demo
 
     # -- checkpoints ------------------------------------------------------------------------
 
@@ -269,6 +277,11 @@ class Trainer:
         self._t0, self._wall0 = time.perf_counter(), p.wall
         bar = ProgressBar(c.total_steps, c.episodes, p, self.progress_bar)
         failure, saved = None, None
+        if self.demo is not None and c.demo_pretrain and p.steps == p.updates == 0:
+            self.learner, loss = pretrain(self.learner, self.replay.sample_store, c.batch_size, c.demo_pretrain)
+            p.updates = c.demo_pretrain
+            self.acting = jax.device_put(self.learner.params, self.act_device)
+            print(f"pre-trained {c.demo_pretrain} updates on the demonstration: loss {loss:.4f}", file=sys.stderr)
         try:
             while self._budget_left() and self.stop_signal is None and not self._nonfinite:
                 before = p.steps

@@ -96,3 +96,17 @@ def test_all_levers_together_learn_the_corridor(tmp_path):
     assert len(t.restarts.archive) >= 2  # cells were archived, and episodes began from them
     params = load_params(tmp_path / "all" / "params.msgpack", num_actions=2, dueling=True)
     assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
+
+
+def test_the_demonstration_levers_learn_the_corridor(tmp_path):
+    """The demo preset's levers on the corridor: its shortest path as the demonstration, in a quarter
+    of every batch, the margin loss, pre-training and the backward curriculum (from one move before
+    the goal, back a move at a time); the curriculum reaches the corridor's start."""
+    config = corridor_config("ddqn", tmp_path / "demo").replace(
+        demo="search", restarts="backward", restart_prob=0.5, backward_first=1, backward_stride=1,
+        backward_window=3, demo_pretrain=50, priority="proportional", dueling=True)
+    t = Trainer(config, tmp_path / "demo", progress_bar=False)
+    assert t.run() == 0
+    assert t.restarts.moves == [2, 1, 0]  # the corridor's demonstration is 4 moves: 3, then back to the start
+    params = load_params(tmp_path / "demo" / "params.msgpack", num_actions=2, dueling=True)
+    assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
