@@ -17,12 +17,13 @@ from jax_mario.replay import ReplayBuffer
 from jax_mario.restarts import make_restarts
 
 
-def make_environment(config: Config, render_mode: str | None = None):
-    """The environment a config names: Mario as the paper plays it, or the CI corridor."""
+def make_environment(config: Config, render_mode: str | None = None, sticky: float = 0.0):
+    """The environment a config names: Mario as the paper plays it (with ``sticky`` actions for an
+    evaluation under Machado et al.'s protocol), or the CI corridor (deterministic always)."""
     if config.env == "corridor":
         return Corridor(frame_stack=config.frame_stack, render_mode=render_mode)
     return make_env(config.world, config.stage, config.actions, config.reward, config.frame_skip,
-                    config.frame_stack, config.stall_steps, render_mode)
+                    config.frame_stack, config.stall_steps, render_mode, sticky)
 
 
 def make_demo(config: Config, cache_dir: Path, progress=None) -> tuple[Demo | None, bool]:

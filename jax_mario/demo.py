@@ -37,17 +37,18 @@ def macros_for(action_set: str) -> list[tuple[int, int]]:
     return [(index[frozenset(buttons)], hold) for buttons, hold in MACROS if frozenset(buttons) in index]
 
 
-def _play(env, snapshot, macro) -> tuple[dict | None, object]:
-    """Play one macro from ``snapshot``: (the last info, None if Mario died; the new state, None at the flag)."""
+def _play(env, snapshot, macro) -> tuple[dict | None, object, int]:
+    """Play one macro from ``snapshot``: the last info (None if Mario died), the new state (None at
+    the flag) and the agent steps played (fewer than held when the flag came first)."""
     env.restore(snapshot)
     action, hold = macro
-    for _ in range(hold):
+    for t in range(hold):
         _, _, terminated, truncated, info = env.step(action)
         if info["flag_get"]:
-            return info, None
+            return info, None, t + 1
         if terminated or truncated:
-            return None, None
-    return info, env.snapshot()
+            return None, None, t + 1
+    return info, env.snapshot(), hold
 
 
 def search(env, macros: list[tuple[int, int]], max_depth: int = 400, beam: int = BEAM,
@@ -65,10 +66,10 @@ def search(env, macros: list[tuple[int, int]], max_depth: int = 400, beam: int =
         children = {}
         for _, state, actions in frontier:
             for macro in macros:
-                info, after = _play(env, state, macro)
+                info, after, played = _play(env, state, macro)
                 if info is None:
                     continue
-                path = actions + [macro[0]] * macro[1]
+                path = actions + [macro[0]] * played
                 if after is None:
                     return path, True
                 key = (int(info["x_pos"]) // 8, int(info["y_pos"]) // 16)

@@ -102,6 +102,7 @@ class MarioEnv(gym.Env):
         frame_stack: int = 4,
         stall_steps: int | None = None,
         render_mode: str | None = None,
+        sticky: float = 0.0,
     ):
         _check_choice("world", world, WORLDS)
         _check_choice("stage", stage, STAGES)
@@ -112,6 +113,8 @@ class MarioEnv(gym.Env):
         if stall_steps is not None:
             _check_positive("stall_steps", stall_steps)
         _check_choice("render_mode", render_mode, (None, "rgb_array"))
+        if not 0 <= sticky < 1:
+            raise ValueError(f"invalid sticky {sticky!r}: the probability must be in [0, 1)")
 
         self.world, self.stage = world, stage
         self.action_set, self.reward_kind = actions, reward
@@ -130,6 +133,9 @@ class MarioEnv(gym.Env):
         self.frames: list[np.ndarray] = []
         self._stack = np.zeros(self.observation_space.shape, np.uint8)
         self._done = True
+        # Sticky actions (Machado et al. 2018): each frame, with probability ``sticky``, the previous
+        # frame's buttons repeat. Their draws are seeded by reset(seed=...).
+        self.sticky, self._sticky_rng, self._last_byte = float(sticky), np.random.default_rng(0), 0
 
     # -- emulator access -------------------------------------------------------------
 
@@ -185,6 +191,9 @@ class MarioEnv(gym.Env):
         """Restart the stage; the stack is filled with copies of the first frame."""
         super().reset(seed=seed)
         self.nes.reset(seed=seed)
+        if seed is not None:
+            self._sticky_rng = np.random.default_rng(seed)
+        self._last_byte = 0
         self._x, self._time, _, _ = self._readout()
         self._x_max, self._stall = self._x, 0
         self.nes.observation("grayscale", output=self._gray[1])
@@ -238,7 +247,11 @@ class MarioEnv(gym.Env):
         terminated = False
         frames = 0
         while frames < self.frame_skip and not terminated:
-            u, r, terminated = self._advance(byte)
+            pressed = byte
+            if self.sticky and self._sticky_rng.random() < self.sticky:
+                pressed = self._last_byte
+            self._last_byte = pressed
+            u, r, terminated = self._advance(pressed)
             unclipped += u
             reward += r
             frames += 1
@@ -287,6 +300,7 @@ def make_env(
     frame_stack: int = 4,
     stall_steps: int | None = None,
     render_mode: str | None = None,
+    sticky: float = 0.0,
 ) -> MarioEnv:
     """Super Mario Bros world-stage as the paper defines it (sections 2.1-2.4).
 
@@ -302,5 +316,8 @@ def make_env(
             many agent steps; ``None`` (the paper) never truncates.
         render_mode: ``"rgb_array"`` to let :meth:`MarioEnv.render` return full-size frames
             and keep every emulator frame of the last step in ``env.frames`` (for recordings).
+        sticky: sticky actions (Machado et al. 2018), for evaluation: at every emulator frame,
+            with this probability, the previous frame's buttons repeat instead of the action's
+            (their draws seeded by ``reset(seed=...)``); 0.25 is their protocol, 0 the paper's.
     """
-    return MarioEnv(world, stage, actions, reward, frame_skip, frame_stack, stall_steps, render_mode)
+    return MarioEnv(world, stage, actions, reward, frame_skip, frame_stack, stall_steps, render_mode, sticky)

@@ -156,19 +156,25 @@ def play(envs, q_fn, params, epsilons, rngs, pool=None) -> list[dict]:
     random action that differs from the greedy one: with an epsilon-0 episode among them (the
     first, the leader) the others follow it without emulating, drawing along its steps, and
     begin from its save state where they part (``env.snapshot()``; a copy of its row if they never
-    do). At epsilon 0.02 that spares about 60 agent steps an episode. Returns per episode, in
-    order: reward, max_x_pos, flag_get and length, as :func:`evaluate`.
+    do). At epsilon 0.02 that spares about 60 agent steps an episode. Under sticky actions
+    every episode plays from the level start, the environment's draws seeded by the episode's
+    own. Returns per episode, in order: reward, max_x_pos, flag_get and length, as :func:`evaluate`.
     """
     n, slots = int(envs[0].action_space.n), len(envs)
     rows: list[dict | None] = [None] * len(epsilons)
     obs = np.zeros((slots, *envs[0].observation_space.shape), envs[0].observation_space.dtype)
     playing: list[dict | None] = [None] * slots  # each environment's episode, if any
-    leader = next((j for j, e in enumerate(epsilons) if e == 0), None) if params is not None else None
+    # Sticky actions (MarioEnv.sticky) make the emulator stochastic: nobody follows a leader there.
+    deterministic = not getattr(envs[0], "sticky", 0)
+    leader = next((j for j, e in enumerate(epsilons) if e == 0), None) if params is not None and deterministic \
+        else None
     pending = deque(_Start(j) for j in range(len(epsilons)) if leader is None or j == leader)
     followers = [j for j in range(len(epsilons)) if leader is not None and j != leader]
 
     def begin(i: int, start: _Start) -> None:
-        obs[i], info = envs[i].reset() if start.snapshot is None else envs[i].restore(start.snapshot)
+        # With sticky actions the episode's own draws seed the environment's: independent of who plays it.
+        seed = None if deterministic else int(rngs[start.j].integers(2**32))
+        obs[i], info = envs[i].reset(seed=seed) if start.snapshot is None else envs[i].restore(start.snapshot)
         playing[i] = {"j": start.j, "reward": start.reward, "max_x": max(start.max_x, int(info["x_pos"])),
                       "length": start.length, "action": start.action}
 

@@ -62,10 +62,11 @@ def eval_row(agent_steps: int, episodes: int, wall: float, greedy: dict, explore
 
 class Players:
     """Environments of their own and a thread pool, playing a params' episodes in lockstep
-    (jax_mario.evaluate.play); ``apply_fn`` defaults to the config's Q-network."""
+    (jax_mario.evaluate.play); ``apply_fn`` defaults to the config's Q-network; ``sticky`` plays
+    them under sticky actions (Machado et al. 2018)."""
 
-    def __init__(self, config: Config, slots: int, apply_fn=None):
-        self.envs = [make_environment(config) for _ in range(slots)]
+    def __init__(self, config: Config, slots: int, apply_fn=None, sticky: float = 0.0):
+        self.envs = [make_environment(config, sticky=sticky) for _ in range(slots)]
         self.pool = ThreadPoolExecutor(max_workers=min(slots, os.cpu_count() or 1))
         self.num_actions = int(self.envs[0].action_space.n)
         self.q_fn = jax.jit(apply_fn or q_network(self.num_actions, config.dueling).apply)

@@ -195,3 +195,44 @@ def test_bad_evaluation_flags_exit_2(argv, message, tmp_path, capsys):
     assert e.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_sticky_actions_repeat_the_previous_frames_buttons():
+    """Machado et al. 2018's protocol: at every frame, with probability p, the previous frame's buttons.
+    By hand: the same draws decide each frame's buttons, played one frame a step on a plain environment."""
+    actions = [1, 3, 0, 1, 4, 1, 1, 2] * 4  # the paper's set: NOOP, right, A, right+A, right+A+B
+    sticky = make_env(sticky=0.25)
+    sticky.reset(seed=7)
+    got = [int(sticky.step(a)[4]["x_pos"]) for a in actions]
+    sticky.close()
+    rng, last, frames = np.random.default_rng(7), 0, []
+    for a in actions:
+        for _ in range(4):
+            last = last if rng.random() < 0.25 else a
+            frames.append(last)
+    assert frames != [a for a in actions for _ in range(4)]  # some frames kept the previous buttons
+
+    def x_every_4th(frame_actions):
+        env = make_env(frame_skip=1)
+        env.reset()
+        xs = [int(env.step(a)[4]["x_pos"]) for a in frame_actions][3::4]
+        env.close()
+        return xs
+
+    assert got == x_every_4th(frames)
+    assert got != x_every_4th([a for a in actions for _ in range(4)])  # the same actions without stickiness
+    with pytest.raises(ValueError, match="sticky"):
+        make_env(sticky=1.0)
+
+
+def test_players_under_sticky_actions_are_seeded_by_the_episodes():
+    config = Config(stall_steps=20)
+    players = evaluation.Players(config, 2, sticky=0.25)
+    params = init_params(jax.random.key(3), 5)
+    try:
+        assert all(env.sticky == 0.25 for env in players.envs)
+        a = players.play(params, [0.0, 0.3, 0.3], (0, 2, 0))
+        b = players.play(params, [0.0, 0.3, 0.3], (0, 2, 0))
+    finally:
+        players.close()
+    assert a == b
