@@ -70,6 +70,7 @@ def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: b
     """Train (or continue) one seed's run to its budget; False when a signal stopped it first."""
     from jax_mario.actors import ActorError
     from jax_mario.checkpoint import CheckpointError
+    from jax_mario.demo import DemoError
     from jax_mario.train import Trainer
 
     total = run.config.total_steps
@@ -81,7 +82,7 @@ def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: b
     try:
         trainer = Trainer(run.config, run.run_dir, resume=run.status == "continue", progress_bar=progress_bar,
                           preset=preset)
-    except (CheckpointError, MemoryError, ActorError) as e:
+    except (CheckpointError, MemoryError, ActorError, DemoError) as e:
         raise LearnError(str(e)) from None
     if trainer.run() != 0:
         raise LearnError(f"training seed {run.seed} failed (see above): {run.run_dir}")

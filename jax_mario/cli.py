@@ -69,6 +69,7 @@ def train_main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         parser.error(str(e))
 
+    from jax_mario.demo import DemoError
     from jax_mario.train import Trainer, reserve_acting_device
 
     reserve_acting_device()
@@ -77,7 +78,7 @@ def train_main(argv: list[str] | None = None) -> int:
     print(f"config: {config}\ndevice: {rundir.device_description()}\nrun directory: {run_dir}", file=sys.stderr)
     try:
         trainer = Trainer(config, run_dir, resume=resume is not None, progress_bar=progress_bar, preset=preset)
-    except (CheckpointError, MemoryError, ActorError) as e:
+    except (CheckpointError, MemoryError, ActorError, DemoError) as e:
         return _fail(str(e))
     replay = trainer.replay
     print(f"replay buffer: {replay.capacity:,} transitions, {replay.nbytes / 1e9:.2f} GB of preallocated arrays",

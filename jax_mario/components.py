@@ -8,7 +8,7 @@ from pathlib import Path
 
 from jax_mario.config import Config
 from jax_mario.corridor import Corridor
-from jax_mario.demo import Demo, cached_demo
+from jax_mario.demo import Demo, DemoError, cached_demo
 from jax_mario.demo_replay import DemoReplay, fill_store
 from jax_mario.env import make_env
 from jax_mario.frame_replay import FrameReplayBuffer
@@ -26,23 +26,26 @@ def make_environment(config: Config, render_mode: str | None = None, sticky: flo
                     config.frame_stack, config.stall_steps, render_mode, sticky)
 
 
-def make_demo(config: Config, cache_dir: Path, progress=None) -> tuple[Demo | None, bool]:
-    """The demonstration a config names, and whether it came from the cache: none; on Mario the
-    search's path (jax_mario.demo, made once per world, stage, action set, frame skip and reward in
-    ``cache_dir``); on the corridor its one shortest path. ValueError if the search found no way
-    to the flag."""
+def make_demo(config: Config, cache_dir: Path, progress=print) -> Demo | None:
+    """The demonstration a config names, with a line to ``progress`` on what it is: none; on Mario
+    the search's path (jax_mario.demo, made once per world, stage, action set, frame skip and reward
+    in ``cache_dir``); on the corridor its one shortest path. ValueError if the search found no way
+    to the flag, DemoError."""
     if config.demo == "none":
-        return None, False
+        return None
     if config.env == "corridor":
         path = Corridor(frame_stack=config.frame_stack).solution()
+        progress(f"demonstration: the corridor's shortest path, {len(path)} steps")
         return Demo(0, 0, "corridor", 1, "corridor", path, list(range(2, len(path) + 2)), [0.0] * (len(path) - 1)
-                    + [1.0], True, 0.0), False
+                    + [1.0], True, 0.0)
     demo, cached = cached_demo(cache_dir, config.world, config.stage, config.actions, config.reward,
                                config.frame_skip, progress)
     if not demo.flag:
-        raise ValueError(f"--demo search: the search of {config.world}-{config.stage} stopped at x_pos "
+        raise DemoError(f"--demo search: the search of {config.world}-{config.stage} stopped at x_pos "
                          f"{max(demo.x_pos, default=0)} without reaching the flag")
-    return demo, cached
+    how = f"from the cache in {cache_dir}" if cached else f"found by search in {demo.search_seconds:.0f} s"
+    progress(f"demonstration: {len(demo)} agent steps to the flag, {how}")
+    return demo
 
 
 def make_replay(config: Config, obs_shape: tuple[int, ...], demo: Demo | None = None):
@@ -61,6 +64,8 @@ def make_replay(config: Config, obs_shape: tuple[int, ...], demo: Demo | None = 
     env = make_environment(config)
     try:
         store = fill_store(env, demo.actions, config.seed + 1, config.n_step, config.gamma)
+    except ValueError as e:  # the run's pipeline (its stall truncation, say) does not replay it to the flag
+        raise DemoError(f"--demo: {e}") from None
     finally:
         env.close()
     return DemoReplay(buffer, store, config.demo_share)

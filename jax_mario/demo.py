@@ -31,6 +31,11 @@ BEAM = 24  # states kept at each depth of the search
 FORMAT = 1
 
 
+class DemoError(RuntimeError):
+    """No demonstration to train with (the search did not reach the flag, or the run's pipeline does
+    not replay it there); one line."""
+
+
 def macros_for(action_set: str) -> list[tuple[int, int]]:
     """:data:`MACROS` as (action index, steps held) of ``action_set``, those whose buttons it has."""
     index = {frozenset(buttons): i for i, buttons in enumerate(ACTION_SETS[action_set])}

@@ -66,7 +66,7 @@ class Trainer:
         self.act_device = acting_device(config.loop)
         self.act_key = jax.device_put(act_key, self.act_device)
         self.acting = jax.device_put(self.learner.params, self.act_device)  # what the actors act on
-        self.demo = self._demonstration()
+        self.demo = make_demo(config, self.run_dir.parent / ".demo-cache", lambda m: print(m, file=sys.stderr))
         self.replay = make_replay(config, obs_shape, self.demo)
         self.act = make_stepped_policy(self.learner.apply_fn)
         self.schedule = make_schedule(config.epsilon_schedule, config.epsilon_start, config.epsilon_end,
@@ -95,15 +95,6 @@ class Trainer:
         self._nonfinite = False
         self._pending = []  # metrics of the update calls not yet brought to the host
         self._t0, self._wall0 = time.perf_counter(), self.p.wall
-
-    def _demonstration(self):
-        """The config's demonstration (jax_mario.demo), searched for or read from the cache beside the
-        run directory; None without --demo."""
-        demo, cached = make_demo(self.config, self.run_dir.parent / ".demo-cache", lambda m: print(m, file=sys.stderr))
-        if demo is not None:
-            how = "from the cache" if cached else f"found by search in {demo.search_seconds:.0f} s"
-            print(f"demonstration: {len(demo)} agent steps to the flag, {how}", file=sys.stderr)
-        return demo
 
     # -- checkpoints ------------------------------------------------------------------------
 

@@ -1,5 +1,7 @@
 """The demonstration (jax_mario.demo) and DQfD's large-margin loss (jax_mario.learner)."""
 
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -7,6 +9,10 @@ import pytest
 
 from jax_mario import demo
 from jax_mario.batch import Batch
+from jax_mario.components import make_environment
+from jax_mario.config import Config
+from jax_mario.demo_replay import fill_store
+from jax_mario.presets import apply_preset
 from jax_mario.env import ACTION_SETS, make_env
 from jax_mario.learner import create_state, huber, large_margin_loss, loss_fn, td_targets
 
@@ -72,3 +78,26 @@ def test_a_short_search_is_deterministic_and_replays_exactly():
     assert path == again and not flag
     assert 10 <= len(path) and xs[-1] > 60 + 40  # it went right from x_pos ~40
     assert sum(rewards) > 0
+
+
+DATA = Path(__file__).parent / "data"  # the search's 1-1 demonstration, as cached_demo keeps it (made 2026-12-17)
+
+
+def test_the_cached_demonstration_replays_to_the_flag_through_the_flag_presets_pipeline():
+    found, cached = demo.cached_demo(DATA, 1, 1, "paper", "paper", 4)
+    assert cached and found.flag and len(found) == 304 and found.x_pos[-1] >= 3150
+    config = Config(**apply_preset("flag", {}))  # its stall truncation (100 steps) too
+    env = make_environment(config)
+    try:
+        xs, rewards, flag = demo.replay(env, found.actions)
+        store = fill_store(env, found.actions, 0, config.n_step, config.gamma)
+        # The search's last macro reached the flag before its end: the path stops there.
+        env.reset()
+        for a in found.actions[:-3]:
+            env.step(a)
+        info, after, played = demo._play(env, env.snapshot(), (found.actions[-1], 9))
+    finally:
+        env.close()
+    assert flag and xs == found.x_pos and rewards == pytest.approx(found.rewards)
+    assert len(store) == 304 and store.done[-1] == 1 and store.reward.max() > 0
+    assert info["flag_get"] and after is None and played <= 3

@@ -94,7 +94,8 @@ def test_one_step_window_passes_through():
 
 
 def test_the_host_side_parts_import_no_jax():
-    """Replay, priorities, restarts, the component factory, the config, the run directory, the
+    """Replay, priorities, restarts, the demonstration (search, store, backward curriculum), the
+    evaluation curve's statistics, the component factory, the config, the run directory, the
     CLI, the sweep's driver and the reading of finished runs (compare.py) are numpy on the host:
     importing them must not load JAX (a fresh interpreter, as a process actor or the sweep driver is;
     a bad flag is reported before JAX starts, and compare.py reads logs without starting it)."""
@@ -103,7 +104,7 @@ def test_the_host_side_parts_import_no_jax():
 
     modules = ["batch", "sumtree", "replay", "frame_replay", "priority", "restarts", "components", "config",
                "rundir", "cli", "presets", "bench_runs", "episode_stats", "compare_figure", "compare", "grid",
-               "sweep_cli", "sweep"]
+               "sweep_cli", "sweep", "eval_stats", "demo", "demo_replay", "backward"]
     code = ("import sys\n" + "".join(f"import jax_mario.{m}\n" for m in modules)
             + "print(sorted({m.split('.')[0] for m in sys.modules} & {'jax', 'jaxlib', 'flax', 'optax'}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
