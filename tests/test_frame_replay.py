@@ -45,7 +45,7 @@ def test_same_batches_as_the_simple_buffer(n_step):
     for _ in range(20):
         a, b = simple.sample(16), lean.sample(16)
         assert a.weight is None and b.weight is None  # uniform replay: no importance weights
-        for name, x, y in zip(a._fields[:-1], a[:-1], b[:-1]):
+        for name, x, y in zip(a._fields[:6], a[:6], b[:6]):  # the transitions; weight and demo are None
             np.testing.assert_array_equal(x, y, err_msg=name)
             assert x.dtype == y.dtype, name
 
@@ -110,7 +110,7 @@ def test_an_episode_that_begins_from_a_save_state():
     lean, whole = feed(FrameReplayBuffer(100, SHAPE, seed=3), data), feed(ReplayBuffer(100, SHAPE, seed=3), data)
     for _ in range(5):
         a, b = lean.sample(16), whole.sample(16)
-        for x, y in zip(a[:-1], b[:-1]):
+        for x, y in zip(a[:6], b[:6]):  # the transitions; weight and demo are None
             np.testing.assert_array_equal(x, y)
 
 

@@ -27,7 +27,7 @@ def test_sample_uses_the_same_indices_for_every_array():
     buf = filled(capacity=50, n=30)
     batches = [buf.sample(25) for _ in range(8)]
     assert all(batch.weight is None for batch in batches)  # uniform replay: no importance weights
-    b = type(batches[0])(*(np.concatenate(arrays) for arrays in list(zip(*batches))[:-1]))
+    b = type(batches[0])(*(np.concatenate(arrays) for arrays in list(zip(*batches))[:6]))  # weight, demo: None
     k = b.action
     assert k.max() < 30  # only the filled part
     assert (b.obs == k[:, None, None, None]).all()
