@@ -92,6 +92,8 @@ class Players:
 class NoEvaluation:
     """Without --eval-every: never due, nothing kept."""
 
+    last = None  # the latest row (the progress bar shows it)
+
     def due(self, before: int, after: int) -> bool:
         return False
 

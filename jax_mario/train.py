@@ -286,7 +286,7 @@ class Trainer:
                 if p.steps // c.checkpoint_every > before // c.checkpoint_every:
                     self.save()
                     saved = p.steps
-                bar.update(p, epsilon_at(c, self.schedule, p), self.evaluation.state().get("last"))
+                bar.update(p, epsilon_at(c, self.schedule, p), self.evaluation.last)
             if not self._nonfinite and saved != p.steps:  # not twice when the interval divides the budget
                 self.save()
             if self._nonfinite:
