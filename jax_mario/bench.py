@@ -157,6 +157,10 @@ def _learn_flags(parser) -> None:
     parser.add_argument("--fresh-episodes", type=int, default=100,
                         help="after training, episodes at --eval-epsilon of the last params and of the best "
                         "snapshot, on draws of their own, and of the random policy (default 100)")
+    parser.add_argument("--sticky", type=float, default=0.25, metavar="P",
+                        help="then the best snapshot's (else the last params') fresh episodes again under sticky "
+                        "actions, Machado et al. 2018: each frame repeats the previous buttons with probability P "
+                        "(default 0.25, their protocol; 0: none)")
     parser.add_argument("--record", metavar="FILE", help="record the first seed's greedy episode, of its best "
                         "snapshot if it has one (.gif/.mp4)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -169,11 +173,12 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
     from pathlib import Path
 
     from jax_mario import bench_learning as learning
+    from jax_mario import learn_report
     from jax_mario.bench_runs import LearnError, parse_seeds
 
     total = args.pop("total_steps", 100_000)
     preset, seeds, run_root = args.pop("preset"), args.pop("seeds"), args.pop("run_root")
-    episodes, record = args.pop("fresh_episodes"), args.pop("record")
+    episodes, record, sticky = args.pop("fresh_episodes"), args.pop("record"), args.pop("sticky")
     progress_bar = not args.pop("no_progress")
     if "run_dir" in args:
         parser.error("bench learn puts each seed's run in --run-root DIR/<preset or 'learn'>-seed<K>: "
@@ -182,6 +187,8 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
         parser.error("give --seeds or --seed, not both")
     if episodes < 1:
         parser.error(f"invalid --fresh-episodes {episodes}: must be >= 1")
+    if not 0 <= sticky < 1:
+        parser.error(f"invalid --sticky {sticky}: a probability in [0, 1)")
     if record and Path(record).suffix.lower() not in (".gif", ".mp4"):
         parser.error(f"cannot record to {record}: valid formats are .gif, .mp4")
     try:
@@ -193,7 +200,7 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     try:
-        res = learning.bench_learn(command, runs, preset, episodes, record, log, progress_bar)
+        res = learning.bench_learn(command, runs, preset, episodes, record, log, progress_bar, sticky)
     except LearnError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
@@ -202,7 +209,7 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
     if as_json:
         print(json.dumps(res))
     else:
-        learning.print_learn(res)
+        learn_report.print_learn(res)
     return 0
 
 

@@ -39,6 +39,7 @@ LEARN_SETTINGS = {
 EPISODES = 10**9  # the budget is agent steps, not episodes
 MAX_SLOTS = 16  # environments a fresh evaluation plays in lockstep
 GREEDY_EPSILON = 0.0
+STICKY_WHICH = 3  # the fresh draws of the sticky evaluation: apart from last (0), best (1), random (2)
 
 
 def learn_settings(preset: str | None, total_steps: int, overrides: dict) -> tuple[dict, tuple[str, ...]]:
@@ -90,11 +91,12 @@ def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: b
 
 
 def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | None = None,
-                  progress=print) -> dict:
+                  progress=print, sticky: float = 0.0) -> dict:
     """One seed's figures: the first from-start flag and flag counts of training; the evaluation curve
     (evaluations.csv, if the run was evaluated during training); then fresh, from the level start, the
     greedy episode and ``episodes`` at ``epsilon`` of the last params and of the best snapshot (if any),
-    and ``episodes`` of the random policy."""
+    and ``episodes`` of the random policy; with ``sticky`` > 0, the best snapshot's (else the last
+    params') again under sticky actions (Machado et al. 2018): one that memorised a path fails there."""
     from jax_mario.checkpoint import CheckpointError, load_params
     from jax_mario.evaluate import Recorder, evaluate
     from jax_mario.evaluation import BEST, Players, read_best
@@ -121,6 +123,13 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
             progress(f"seed {run.seed}: {name}{' policy' if params is None else ' params'}, {episodes} fresh "
                      f"episodes{'' if params is None else f' at epsilon {epsilon} and 1 greedy'}")
             figures[name] = players.fresh(params, episodes, epsilon, config.seed, which)
+        if sticky:
+            chosen_name, params = ("last", last) if best is None else ("best", best)
+            progress(f"seed {run.seed}: {chosen_name} params under sticky actions p={sticky}, {episodes} fresh "
+                     f"episodes at epsilon {epsilon} and 1 greedy")
+            shaky = emulators.enter_context(contextlib.closing(Players(config, min(episodes + 1, MAX_SLOTS),
+                                                                       sticky=sticky)))
+            figures["sticky"] = shaky.fresh(params, episodes, epsilon, config.seed, STICKY_WHICH)
         if record:
             env = emulators.enter_context(contextlib.closing(make_environment(config, render_mode="rgb_array")))
             recorder = emulators.enter_context(contextlib.closing(Recorder(record)))
@@ -153,7 +162,31 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
                        "chosen_by": {k: chosen[k] for k in ("win_rate", "mean_max_x", "greedy_flag")},
                        "eval": {"epsilon": epsilon, "episodes": episodes, **_summary(best_trained)},
                        "greedy": _greedy(best_greedy), "recorded": record}
+    if sticky:
+        shaky_greedy, shaky = figures["sticky"]
+        res["sticky"] = {"p": sticky, "params": "last" if best is None else "best",
+                         "eval": {"epsilon": epsilon, "episodes": episodes, **_summary(shaky)},
+                         "greedy": _greedy(shaky_greedy)}
+    res["demo"] = demo_figures(config, run.run_dir, res["during"])
     return res
+
+
+def demo_figures(config: Config, run_dir: Path, during: dict | None) -> dict | None:
+    """A run with ``--demo search``: its demonstration's length and search time, and the first greedy
+    clear's wall minutes with the search's added (the issue's clock starts before the search)."""
+    if config.demo != "search" or config.env == "corridor":
+        return None
+    from jax_mario.components import demo_cache
+    from jax_mario.demo import cache_path, read_demo
+
+    demo = read_demo(cache_path(demo_cache(run_dir), config.world, config.stage, config.actions, config.frame_skip,
+                                config.reward))
+    if demo is None:
+        return None
+    search = demo.search_seconds / 60
+    clear = during and during["first_greedy_clear"]
+    return {"agent_steps": len(demo), "search_minutes": round(search, 2),
+            "first_greedy_clear_minutes_with_search": round(clear["minutes"] + search, 2) if clear else None}
 
 
 def _one(row: dict) -> dict:
@@ -176,10 +209,11 @@ def _ratio(a: float, b: float) -> float | None:
 
 
 def bench_learn(command: Config, runs: list[SeedRun], preset: str | None = None, fresh_episodes: int = 100,
-                record: str | None = None, progress=print, progress_bar: bool = True) -> dict | None:
+                record: str | None = None, progress=print, progress_bar: bool = True,
+                sticky: float = 0.0) -> dict | None:
     """Train every seed of :func:`plan_seeds` to the budget (or continue, or skip), then evaluate each
-    afresh at the command's --eval-epsilon; the report, or None when a signal stopped training (the
-    same command continues it)."""
+    afresh at the command's --eval-epsilon (and under ``sticky`` actions); the report, or None when a
+    signal stopped training (the same command continues it)."""
     total_steps, epsilon = command.total_steps, command.eval_epsilon
     start = time.perf_counter()
     for run in runs:
@@ -190,7 +224,7 @@ def bench_learn(command: Config, runs: list[SeedRun], preset: str | None = None,
     session = time.perf_counter() - start
     per_seed = []
     for i, run in enumerate(runs):
-        res = evaluate_seed(run, fresh_episodes, epsilon, record if i == 0 else None, progress)
+        res = evaluate_seed(run, fresh_episodes, epsilon, record if i == 0 else None, progress, sticky)
         # Only keys derived from the budget can differ: a run continued past its first budget keeps them.
         res["config_changes"] = {k: getattr(run.config, k)
                                  for k in config_differences(run.config, command, ("run_dir", "seed"))}
@@ -200,67 +234,13 @@ def bench_learn(command: Config, runs: list[SeedRun], preset: str | None = None,
     bests = [r["best"] for r in per_seed if r["best"] is not None]
     return {
         "benchmark": "learn", "preset": preset, "settings": settings, "total_steps": total_steps,
-        "fresh_episodes": fresh_episodes, "eval_epsilon": epsilon, "session_train_seconds": session,
+        "fresh_episodes": fresh_episodes, "eval_epsilon": epsilon, "sticky": sticky,
+        "session_train_seconds": session,
         "seeds": per_seed,
         "greedy_flags": sum(r["greedy"]["flag"] for r in per_seed),
         "greedy_clears_during": sum(bool(r["during"] and r["during"]["first_greedy_clear"]) for r in per_seed),
         "mean_win_rate": float(np.mean([r["eval"]["win_rate"] for r in per_seed])),
         "mean_best_win_rate": float(np.mean([b["eval"]["win_rate"] for b in bests])) if bests else None,
+        "mean_sticky_win_rate": float(np.mean([r["sticky"]["eval"]["win_rate"] for r in per_seed])) if sticky else None,
         "ratio": float(np.mean(ratios)) if ratios else None,
     }
-
-
-def _first_flag_text(first: dict | None) -> str:
-    if first is None:
-        return "none"
-    return f"{first['agent_steps']:,} / {first['episode']} / {first['wall_seconds'] / 60:.1f}"
-
-
-def _when_text(at: dict | None) -> str:
-    return "none" if at is None else f"{at['agent_steps']:,} / {at['minutes']:.1f} min"
-
-
-def _percent(x: float | None) -> str:
-    return "-" if x is None else f"{100 * x:.0f}"
-
-
-def print_learn(res: dict) -> None:
-    """The report as a table: a row per seed, its evaluation curve and best snapshot, then the summary."""
-    s = res["settings"]
-    seeds = res["seeds"]
-    n, eps = res["fresh_episodes"], res["eval_epsilon"]
-    where = "the corridor" if s["env"] == "corridor" else f"{s['world']}-{s['stage']}"
-    print(f"learn benchmark: {res['preset'] or 'LEARN_SETTINGS'}, {s['variant']} on {where}, "
-          f"{res['total_steps']:,} agent steps a seed, {len(seeds)} seed(s); fresh, from the level start: "
-          f"{n} episodes at epsilon {eps} and 1 greedy of the last params (and of the best snapshot), {n} random")
-    print(f"  {'seed':>4} {'steps':>9} {'train min':>9}  {'first flag: steps / ep / min':<29} "
-          f"{'flags start/rest.':>17} {'win %':>6} {'mean x':>7} {'best x':>7} {'greedy x':>11} "
-          f"{'random x':>9} {'ratio':>6}")
-    for r in seeds:
-        e, g = r["eval"], r["greedy"]
-        greedy = f"{g['max_x_pos']}{' flag' if g['flag'] else ''}"
-        ratio = f"{r['ratio']:.2f}" if r["ratio"] is not None else "-"
-        print(f"  {r['seed']:>4} {r['agent_steps']:>9,} {r['train_seconds'] / 60:>9.1f}  "
-              f"{_first_flag_text(r['first_flag']):<29} "
-              f"{r['train_flags_from_start']:>8} / {r['train_flags_restarted']:<6} {100 * e['win_rate']:>6.0f} "
-              f"{e['mean_max_x_pos']:>7.0f} {e['max_max_x_pos']:>7} {greedy:>11} "
-              f"{r['random']['mean_max_x_pos']:>9.0f} {ratio:>6}")
-        d, b = r["during"], r["best"]
-        if d is not None:
-            share = "-" if d["eval_share"] is None else f"{100 * d['eval_share']:.1f} %"
-            print(f"       during training ({d['evaluations']} evaluations, {share} of the wall time): first greedy "
-                  f"clear {_when_text(d['first_greedy_clear'])}; first win rate >= 50 % "
-                  f"{_when_text(d['first_win_rate_50'])}; last 5: win {_percent(d['last5_win_rate'])} %, mean x "
-                  f"{d['last5_mean_max_x']:.0f}")
-        if b is not None:
-            bg = f"{b['greedy']['max_x_pos']}{' flag' if b['greedy']['flag'] else ''}"
-            print(f"       best snapshot (step {b['agent_steps']:,}, chosen at win {_percent(b['chosen_by']['win_rate'])} "
-                  f"%): fresh win {_percent(b['eval']['win_rate'])} %, mean x {b['eval']['mean_max_x_pos']:.0f}, "
-                  f"greedy {bg}")
-        if r["config_changes"]:
-            print(f"       note: seed {r['seed']}'s run keeps its own {r['config_changes']} from its first budget")
-    ratio = f"{res['ratio']:.2f}" if res["ratio"] is not None else "-"
-    print(f"  greedy episode of the last params reached the flag in {res['greedy_flags']} of {len(seeds)} seed(s), "
-          f"during training in {res['greedy_clears_during']}; mean fresh win rate {100 * res['mean_win_rate']:.1f} % "
-          f"(last params), {_percent(res['mean_best_win_rate'])} % (best snapshots) at epsilon {eps}; mean ratio "
-          f"trained / random mean max x_pos {ratio}   (runs: {', '.join(r['run_dir'] for r in seeds)})")

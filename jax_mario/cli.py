@@ -17,7 +17,6 @@ from jax_mario.config import Config, add_config_flags
 from jax_mario.presets import apply_preset, describe, preset_names
 
 RESUMABLE = {"total_steps", "episodes"}
-PARAMS_FILES = {"last": "params.msgpack", "best": "best.msgpack"}
 
 
 class Parser(argparse.ArgumentParser):
@@ -133,6 +132,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     from jax_mario.checkpoint import load_params
     from jax_mario.evaluate import Recorder, evaluate
+    from jax_mario.model import PARAMS_FILES, config_path, read_model_config
     from jax_mario.components import make_environment
 
     try:
@@ -146,8 +146,10 @@ def evaluate_main(argv: list[str] | None = None) -> int:
                 if not params_path.exists() and args.params == "best":
                     return _fail(f"{params_path}: no such file (the run was trained without --eval-every, or has "
                                  "not reached its first evaluation)")
-            else:
+            else:  # a shipped agent keeps its config beside it (jax_mario.model); a bare file plays the defaults
                 params_path = source
+                config = read_model_config(source) or config
+                dueling = config.dueling if config_path(source).exists() else None
         changes = {k: getattr(args, k) for k in ("world", "stage", "actions", "stall_steps")
                    if getattr(args, k) is not None}
         config = config.replace(**changes)

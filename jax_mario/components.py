@@ -26,6 +26,12 @@ def make_environment(config: Config, render_mode: str | None = None, sticky: flo
                     config.frame_stack, config.stall_steps, render_mode, sticky)
 
 
+def demo_cache(run_dir: Path) -> Path:
+    """Where a run's searched demonstrations are kept: beside its directory, so every seed of a
+    benchmark shares one search."""
+    return Path(run_dir).parent / ".demo-cache"
+
+
 def make_demo(config: Config, cache_dir: Path, progress=print) -> Demo | None:
     """The demonstration a config names, with a line to ``progress`` on what it is: none; on Mario
     the search's path (jax_mario.demo, made once per world, stage, action set, frame skip and reward

@@ -141,14 +141,22 @@ def cache_path(cache_dir: Path, world: int, stage: int, actions: str, frame_skip
     return Path(cache_dir) / f"demo-{world}-{stage}-{actions}-skip{frame_skip}-{reward}.json"
 
 
+def read_demo(path: Path) -> Demo | None:
+    """The demonstration kept at ``path`` by :func:`cached_demo`; None if there is none (or of another format)."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    saved = json.loads(path.read_text())
+    return Demo(**saved) if saved.pop("format", None) == FORMAT else None
+
+
 def cached_demo(cache_dir: Path, world: int = 1, stage: int = 1, actions: str = "paper", reward: str = "paper",
                 frame_skip: int = 4, progress=None) -> tuple[Demo, bool]:
     """:func:`find_demo`, made once and kept as JSON in ``cache_dir``; (the demo, whether it was cached)."""
     path = cache_path(cache_dir, world, stage, actions, frame_skip, reward)
-    if path.exists():
-        saved = json.loads(path.read_text())
-        if saved.pop("format", None) == FORMAT:
-            return Demo(**saved), True
+    saved = read_demo(path)
+    if saved is not None:
+        return saved, True
     demo = find_demo(world, stage, actions, reward, frame_skip, progress=progress)
     path.parent.mkdir(parents=True, exist_ok=True)
     from jax_mario.chunkstore import atomic_write

@@ -32,6 +32,21 @@ PRESETS: dict[str, dict] = {
     },
 }
 
+# The flag preset robustifying the search's path (Go-Explore's second phase): DQfD's demonstration
+# store and large-margin loss (Hester et al. 2018), Salimans & Chen's (2018) backward curriculum.
+# A demonstration changes the problem: its results keep rows of their own.
+PRESETS["demo"] = {
+    **{k: v for k, v in PRESETS["flag"].items() if k not in ("restarts", "restart_weights")},
+    "demo": "search",              # the beam search's path from the level start to the flag (jax_mario.demo)
+    "demo_pretrain": 2000,         # DQfD pre-trains on the demonstration alone: greedy follows it from the start
+    "restarts": "backward",        # start near the path's end, move back as the flag is reached from there
+    "backward_stride": 20,         # 15 moves over the 304-step path instead of 30: the budget is 100k steps
+    "backward_window": 6,
+    "epsilon_start": 0.2,          # a pre-trained agent explores around the path, not at random from scratch
+    "epsilon_steps": 30_000,
+    "eval_every": 5000,            # 20 evaluations over the 100k-step budget
+}
+
 
 def preset_names() -> tuple[str, ...]:
     return tuple(PRESETS)

@@ -31,7 +31,7 @@ from tensorboardX import SummaryWriter
 
 from jax_mario import checkpoint, rundir
 from jax_mario.actors import ActorError, make_actors
-from jax_mario.components import make_demo, make_environment, make_replay, make_starts
+from jax_mario.components import demo_cache, make_demo, make_environment, make_replay, make_starts
 from jax_mario.config import Config
 from jax_mario.evaluation import make_evaluation
 from jax_mario.devices import acting_device, reserve_acting_device  # noqa: F401 (bin/ and tests import it here)
@@ -66,7 +66,7 @@ class Trainer:
         self.act_device = acting_device(config.loop)
         self.act_key = jax.device_put(act_key, self.act_device)
         self.acting = jax.device_put(self.learner.params, self.act_device)  # what the actors act on
-        self.demo = make_demo(config, self.run_dir.parent / ".demo-cache", lambda m: print(m, file=sys.stderr))
+        self.demo = make_demo(config, demo_cache(self.run_dir), lambda m: print(m, file=sys.stderr))
         self.replay = make_replay(config, obs_shape, self.demo)
         self.act = make_stepped_policy(self.learner.apply_fn)
         self.schedule = make_schedule(config.epsilon_schedule, config.epsilon_start, config.epsilon_end,

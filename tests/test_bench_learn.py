@@ -5,14 +5,21 @@ On the corridor with small settings: a few hundred agent steps a call.
 
 import csv
 import json
+import shutil
+from pathlib import Path
 
 import pytest
 
 from jax_mario.bench import main as bench_main
+from jax_mario.bench_learning import demo_figures
+from jax_mario.components import demo_cache
+from jax_mario.config import Config
+from jax_mario.demo import cache_path, read_demo
 from jax_mario.bench_runs import parse_seeds
 from jax_mario.compare import main as compare_main
 from runs import rows
 
+DEMO_1_1 = Path(__file__).parent / "data" / "demo-1-1-paper-skip4-paper.json"
 TINY = ["learn", "--env", "corridor", "--seeds", "0", "--fresh-episodes", "2", "--buffer-size", "300",
         "--learning-starts", "60", "--no-progress", "--json"]
 
@@ -107,6 +114,41 @@ def test_the_evaluation_curve_and_the_best_snapshot_are_reported_from_evaluation
     assert seed["best"]["eval"]["episodes"] == 5 and seed["best"]["greedy"] == {"flag": True, "max_x_pos": 5}
     assert seed["best"]["eval"]["win_rate"] >= 0.8 > seed["random"]["win_rate"]
     assert res["greedy_clears_during"] == 1 and res["mean_best_win_rate"] == seed["best"]["eval"]["win_rate"]
+    # The sticky-actions evaluation (default p 0.25) plays the best snapshot on draws of its own; the
+    # corridor has no frames to repeat, so its learned policy wins there too.
+    st = seed["sticky"]
+    assert (st["p"], st["params"], st["eval"]["episodes"]) == (0.25, "best", 5) and st["greedy"]["flag"]
+    assert res["mean_sticky_win_rate"] == st["eval"]["win_rate"] >= 0.8
+    assert seed["demo"] is None  # no demonstration
+
+
+def test_without_sticky_actions_there_is_no_sticky_evaluation(capsys, tmp_path):
+    code, res, _ = bench(capsys, tmp_path, "--total-steps", "60", "--sticky", "0")
+    assert code == 0 and "sticky" not in res["seeds"][0] and res["mean_sticky_win_rate"] is None
+
+
+@pytest.mark.parametrize("p", ["1", "-0.1", "1.5"])
+def test_bad_sticky_exits_2(p, capsys, tmp_path):
+    with pytest.raises(SystemExit) as e:
+        bench_main(["learn", "--sticky", p, "--run-root", str(tmp_path)])
+    assert e.value.code == 2 and f"--sticky {float(p)}: a probability in [0, 1)" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_demonstrations_search_time_is_added_to_the_first_greedy_clear(tmp_path):
+    config = Config(demo="search")
+    run_dir = tmp_path / "demo-seed0"
+    cache = cache_path(demo_cache(run_dir), 1, 1, "paper", 4, "paper")
+    cache.parent.mkdir(parents=True)
+    shutil.copy(DEMO_1_1, cache)
+    demo = read_demo(cache)
+    during = {"first_greedy_clear": {"agent_steps": 30_000, "episodes": 90, "minutes": 12.5}}
+    figures = demo_figures(config, run_dir, during)
+    assert figures == {"agent_steps": 304, "search_minutes": round(demo.search_seconds / 60, 2),
+                       "first_greedy_clear_minutes_with_search": round(12.5 + demo.search_seconds / 60, 2)}
+    assert demo_figures(config, run_dir, {"first_greedy_clear": None})["first_greedy_clear_minutes_with_search"] is None
+    assert demo_figures(Config(), run_dir, during) is None  # no demonstration
+    assert demo_figures(config, tmp_path / "elsewhere" / "x", during) is None  # none searched there
 
 
 def test_a_run_without_evaluations_reports_none(capsys, tmp_path):

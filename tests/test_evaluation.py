@@ -19,6 +19,7 @@ from jax_mario.config import Config
 from jax_mario.corridor import Corridor
 from jax_mario.env import make_env
 from jax_mario.evaluate import episode_rngs, play
+from jax_mario.model import export_main
 from jax_mario.networks import init_params, q_network
 from runs import ROOT, rows, untimed
 
@@ -174,6 +175,39 @@ def test_a_run_killed_between_evaluations_resumes_to_the_same_rows(learned, tmp_
 def test_evaluate_plays_the_best_params(learned, capsys):
     assert evaluate_main([str(learned), "--params", "best", "--episodes", "2", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["win_rate"] == 1.0
+
+
+def test_an_exported_agent_plays_as_its_run_with_its_config_beside_it(learned, tmp_path, capsys):
+    out = tmp_path / "models" / "corridor.msgpack"
+    assert export_main([str(learned), "--params", "best", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert out.read_bytes() == (learned / "best.msgpack").read_bytes()
+    record = json.loads(out.with_suffix(".json").read_text())
+    assert record["config"] == json.loads((learned / "config.json").read_text())["config"]
+    assert record["model"]["agent_steps"] == evaluation.read_best(learned)["agent_steps"]
+    # The corridor is no default: only the config beside the file makes it playable, as its run plays it.
+    flags = ["--episodes", "3", "--epsilon", "0.3", "--seed", "4", "--json"]
+    assert evaluate_main([str(out), *flags]) == 0
+    shipped = json.loads(capsys.readouterr().out)
+    assert evaluate_main([str(learned), "--params", "best", *flags]) == 0
+    from_run = json.loads(capsys.readouterr().out)
+    assert shipped["per_episode"] == from_run["per_episode"] and shipped["win_rate"] == from_run["win_rate"]
+    assert export_main([str(learned), "--params", "last", "--out", str(tmp_path / "last.msgpack")]) == 0
+    assert json.loads((tmp_path / "last.json").read_text())["model"]["agent_steps"] == 400
+
+
+def test_export_errors(tmp_path, capsys):
+    d = tmp_path / "no-eval"
+    assert train_main([*CORRIDOR, "--run-dir", str(d), "--total-steps", "40"]) == 0
+    capsys.readouterr()
+    assert export_main([str(d), "--out", str(tmp_path / "a.msgpack")]) == 1
+    err = capsys.readouterr().err
+    assert "best.msgpack: no such file" in err and err.count("\n") == 1 and not (tmp_path / "a.msgpack").exists()
+    with pytest.raises(SystemExit) as e:
+        export_main([str(d), "--params", "last", "--out", str(tmp_path / "a.pkl")])
+    assert e.value.code == 2 and "ends in .msgpack" in capsys.readouterr().err
+    assert export_main([str(tmp_path / "nowhere"), "--params", "last", "--out", str(tmp_path / "b.msgpack")]) == 1
+    assert "no such file" in capsys.readouterr().err
 
 
 def test_evaluate_best_of_a_run_without_one(tmp_path, capsys):

@@ -62,3 +62,20 @@ def test_an_unknown_preset_exits_2(tmp_path, capsys):
     assert e.value.code == 2
     assert "valid presets are flag" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_the_demo_preset_is_the_flag_preset_with_the_demonstration_and_the_backward_curriculum(tmp_path, capsys):
+    demo, flag = PRESETS["demo"], PRESETS["flag"]
+    assert (demo["demo"], demo["restarts"]) == ("search", "backward") and "restart_weights" not in demo
+    own = ("restarts", "restart_weights", "eval_every", "epsilon_steps")  # the demo preset's own values
+    assert {k: v for k, v in demo.items() if k in flag and k not in own} == \
+        {k: v for k, v in flag.items() if k not in own}
+    # On the corridor its demonstration is the corridor's shortest path; a few pre-training updates.
+    d = tmp_path / "run"
+    assert train_main(["--preset", "demo", "--env", "corridor", "--total-steps", "60", "--buffer-size", "300",
+                       "--num-envs", "1", "--demo-pretrain", "5", "--learning-starts", "32", "--run-dir", str(d),
+                       "--no-progress"]) == 0
+    config = read_config(d)
+    assert (config.demo, config.restarts, config.demo_pretrain) == ("search", "backward", 5)
+    err = capsys.readouterr().err
+    assert "demonstration: the corridor's shortest path" in err and "pre-trained 5 updates" in err

@@ -1,0 +1,81 @@
+"""A shipped agent: a params file and, beside it, the config it was trained with.
+
+``bin/export.py RUN_DIR --params best --out models/NAME.msgpack`` copies a run's params (its
+last, or its best evaluation's, jax_mario.evaluation) to ``NAME.msgpack`` and writes
+``NAME.json`` next to it: the run's config.json record (settings, preset, versions, commit)
+and where the params came from. The params file stays a plain ``flax.serialization`` msgpack
+that anyone can restore without this package; ``bin/evaluate.py NAME.msgpack`` reads the JSON
+to play it on its own level, action set, frame skip and head.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from jax_mario import rundir
+from jax_mario.bench_runs import trained_so_far
+from jax_mario.chunkstore import CheckpointError, atomic_write
+from jax_mario.config import Config
+
+PARAMS_FILES = {"last": "params.msgpack", "best": "best.msgpack"}
+
+
+def config_path(params_path: Path) -> Path:
+    """Where a params file's config lives: beside it, the same name with .json."""
+    return Path(params_path).with_suffix(".json")
+
+
+def read_model_config(params_path: Path) -> Config | None:
+    """The config beside a params file, or None for a bare one. CheckpointError for a broken one."""
+    path = config_path(params_path)
+    if not path.exists():
+        return None
+    try:
+        return Config.from_dict(json.loads(path.read_text())["config"])
+    except (ValueError, KeyError, TypeError) as e:
+        raise CheckpointError(f"{path}: not a model's config ({e})") from None
+
+
+def export(run_dir: Path, which: str, out: Path) -> dict:
+    """Copy run ``which`` params (``last`` or ``best``) to ``out`` and write its config beside it;
+    the record written. CheckpointError when the run has no such params."""
+    run_dir, out = Path(run_dir), Path(out)
+    source = run_dir / PARAMS_FILES[which]
+    if not source.exists():
+        raise CheckpointError(f"{source}: no such file" + (" (the run was trained without --eval-every)"
+                                                            if which == "best" else ""))
+    rundir.read_config(run_dir)  # a one-line CheckpointError for a run without a readable config
+    record = json.loads((run_dir / "config.json").read_text())
+    chosen = json.loads((run_dir / "best.json").read_text()) if which == "best" else None
+    steps = chosen["agent_steps"] if chosen else trained_so_far(run_dir)[0]
+    record["model"] = {"run_dir": str(run_dir), "params": which, "agent_steps": steps, "chosen_by": chosen}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(source, out)
+    atomic_write(config_path(out), json.dumps(record, indent=2).encode())
+    return record
+
+
+def export_main(argv: list[str] | None = None) -> int:
+    """bin/export.py: a run's params as a shipped agent."""
+    from jax_mario.cli import Parser
+
+    parser = Parser(prog="export.py", description="Copy a run's params to a file of their own, with the config "
+                    "they need beside it as JSON (bin/evaluate.py plays it).")
+    parser.add_argument("run_dir", metavar="RUN_DIR", help="a run directory")
+    parser.add_argument("--params", choices=tuple(PARAMS_FILES), default="best",
+                        help="its best evaluation's params (best.msgpack) or its last (default best)")
+    parser.add_argument("--out", required=True, metavar="FILE.msgpack", help="where to write them")
+    args = parser.parse_args(argv)
+    if Path(args.out).suffix != ".msgpack":
+        parser.error(f"invalid --out {args.out}: the params file's name ends in .msgpack")
+    try:
+        record = export(Path(args.run_dir), args.params, Path(args.out))
+    except CheckpointError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(f"{args.out} (and {config_path(Path(args.out))}): {args.params} params of {args.run_dir}, "
+          f"{record['model']['agent_steps']} agent steps")
+    return 0
