@@ -65,6 +65,12 @@ def latest_name(root: Path) -> str | None:
         return None
 
 
+def saved_anything(root: Path) -> bool:
+    """Whether checkpoint root ``root`` holds a checkpoint, or a step directory as complete as one
+    (its manifest is written last); False for a run stopped before its first was saved."""
+    return latest_name(root) is not None or any(Path(root).glob("step-*/manifest.json"))
+
+
 class Pending(NamedTuple):
     """A chunk file to write: its name, the npy header and the array bytes (a view, not a copy)."""
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from jax_mario import rundir
 from jax_mario.actors import ActorError
-from jax_mario.chunkstore import CheckpointError
+from jax_mario.chunkstore import CheckpointError, saved_anything
 from jax_mario.config import Config, add_config_flags
 from jax_mario.presets import apply_preset, describe, preset_names
 
@@ -57,6 +57,12 @@ def train_main(argv: list[str] | None = None) -> int:
                 parser.error(f"with --resume only --total-steps and --episodes may be given, not {flags}")
             run_dir = Path(resume)
             config = rundir.read_config(run_dir).continued(run_dir=str(run_dir), **args)
+            if not saved_anything(run_dir / "checkpoint"):
+                # Killed before its first checkpoint: nothing was saved that starting again could lose.
+                print(f"{run_dir}: no checkpoint yet (the run stopped before its first, due every "
+                      f"{config.checkpoint_every:,} agent steps): starting it again from its start", file=sys.stderr)
+                preset, resume = rundir.read_preset(run_dir), None
+                rundir.discard_outputs(run_dir)
         else:
             config = Config(**apply_preset(preset, args))
             run_dir = Path(config.run_dir) if config.run_dir else rundir.default_run_dir(config)

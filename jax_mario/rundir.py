@@ -69,6 +69,18 @@ def write_config(run_dir: Path, config: Config, preset: str | None = None) -> No
     atomic_write(Path(run_dir) / "config.json", json.dumps(record, indent=2).encode())
 
 
+def discard_outputs(run_dir: Path) -> None:
+    """Remove what a run wrote besides its config.json (its logs, TensorBoard events, params and
+    best snapshot), so that starting it again leaves no stale file: only for a run without a
+    checkpoint, whose outputs nothing can continue."""
+    import shutil
+
+    run_dir = Path(run_dir)
+    for name in ("episodes.csv", "evaluations.csv", "params.msgpack", "best.msgpack", "best.json", "evaluate.json"):
+        (run_dir / name).unlink(missing_ok=True)
+    shutil.rmtree(run_dir / "tb", ignore_errors=True)
+
+
 def read_preset(run_dir: Path) -> str | None:
     """config.json's top-level ``preset`` key (None for a run without one)."""
     read_config(run_dir)  # a one-line CheckpointError for a broken config.json

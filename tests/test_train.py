@@ -275,3 +275,26 @@ def test_a_full_disk_stops_with_one_line_and_a_later_resume_works(tmp_path):
     assert train_main([*flags, "--run-dir", str(ref), "--total-steps", "300"]) == 0
     assert (d / "params.msgpack").read_bytes() == (ref / "params.msgpack").read_bytes()
     assert untimed(rows(d)) == untimed(rows(ref))
+
+
+def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_path, capsys):
+    d = tmp_path / "killed"
+    cmd = [sys.executable, str(ROOT / "bin" / "train.py"), *SMALL, "--run-dir", str(d), "--total-steps", "100000",
+           "--checkpoint-every", "100000"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 180
+    while time.time() < deadline and proc.poll() is None and not (
+            (d / "episodes.csv").exists() and len(rows(d)) >= 2):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)  # as a power cut: no checkpoint of its own
+    proc.wait()
+    assert len(rows(d)) >= 2 and not (d / "checkpoint" / "latest").exists()
+    assert train_main(["--resume", str(d), "--total-steps", "60", "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert f"{d}: no checkpoint yet (the run stopped before its first, due every 100,000 agent steps): " \
+           "starting it again from its start" in err
+    # From its start: the same episodes and params as the same run trained to 60 steps in one go.
+    assert train(tmp_path / "one", "--total-steps", "60", "--checkpoint-every", "100000") == 0
+    assert untimed(rows(d)) == untimed(rows(tmp_path / "one"))
+    assert (d / "params.msgpack").read_bytes() == (tmp_path / "one" / "params.msgpack").read_bytes()
+    assert len(list((d / "tb").iterdir())) == 1  # the killed run's TensorBoard events went with it
