@@ -63,6 +63,23 @@ def run_trial(trial: Trial) -> dict:
         return {"name": trial.name, "exit": code, "status": after}
 
 
+def check_address(address: str, timeout: float = 5.0) -> None:
+    """SweepError unless ``address`` is ``auto`` or a HOST:PORT that accepts a TCP connection within
+    ``timeout`` seconds: Ray itself retries an unreachable address for minutes."""
+    if address == "auto":
+        return
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise SweepError(f"invalid --address {address!r}: give HOST:PORT (the head node's GCS port, 6379 by "
+                         "default) or auto")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise SweepError(f"no Ray cluster answers at {address} ({e.strerror or e}): check that `ray start --head "
+                         f"--port {port}` runs on {host} and that the port is open, or leave out --address to run "
+                         "on this machine") from None
+
+
 def start_ray(address: str | None, cpus: int | None):
     """Join the cluster at ``address``, or start a private Ray on this machine (no dashboard,
     no usage statistics) sized to ``cpus`` or its cores."""
@@ -73,7 +90,10 @@ def start_ray(address: str | None, cpus: int | None):
         ray.init(address="local", num_cpus=cpus or os.cpu_count(), include_dashboard=False,
                  log_to_driver=False, object_store_memory=100 * 2**20, configure_logging=False)
     else:
-        ray.init(address=address, log_to_driver=False, configure_logging=False)
+        try:
+            ray.init(address=address, log_to_driver=False, configure_logging=False)
+        except ConnectionError as e:  # auto with no cluster running
+            raise SweepError(f"no Ray cluster at --address {address}: {str(e).splitlines()[0]}") from None
     return ray
 
 
@@ -163,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
 
     args, trials, record = parse(argv)
     try:
+        if args.address is not None:
+            check_address(args.address)  # before anything is written
         grid.claim(Path(args.exp_dir), record)
         for t in trials:
             grid.status(t)  # a directory of another config is an error before anything starts

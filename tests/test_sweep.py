@@ -223,3 +223,23 @@ def test_a_gpu_this_machine_lacks_exits_2_at_once(tmp_path):
                          capture_output=True, text=True, env=ENV, timeout=120)
     assert out.returncode == 2
     assert "asks for 1 CPUs and 1 GPUs" in out.stderr.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("address, message", [
+    ("FREE", "no Ray cluster answers at 127.0.0.1:{port}"),
+    ("localhost", "invalid --address 'localhost': give HOST:PORT"),
+    ("host:port", "invalid --address 'host:port': give HOST:PORT"),
+])
+def test_an_address_without_a_cluster_is_one_line_at_once(tmp_path, capsys, address, message):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on once closed
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"127.0.0.1:{port}" if address == "FREE" else address
+    start = time.perf_counter()
+    code = sweep_main([str(tmp_path / "exp"), "--variants", "ddqn", "--seeds", "0", "--address", address])
+    assert code == 2 and time.perf_counter() - start < 30  # Ray alone retries for minutes
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message.format(port=port) in err
+    assert not (tmp_path / "exp").exists()  # nothing written
