@@ -17,7 +17,9 @@ world, stage, action set, frame skip and reward.
 from __future__ import annotations
 
 import json
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -56,36 +58,46 @@ def _play(env, snapshot, macro) -> tuple[dict | None, object, int]:
     return info, env.snapshot(), hold
 
 
-def search(env, macros: list[tuple[int, int]], max_depth: int = 400, beam: int = BEAM,
+def _expand(env, states: list, macros: list[tuple[int, int]]) -> list[list]:
+    """Every macro from every state, on one environment: for each state, each macro's ``_play``."""
+    return [[_play(env, state, macro) for macro in macros] for _, state, _ in states]
+
+
+def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int = BEAM,
            progress=None) -> tuple[list[int], bool]:
     """A beam search over ``macros`` from the level start to the flag, or as far as it gets.
 
-    Returns the agent actions and whether they reach the flag. ``env`` must not truncate
-    episodes (stall_steps None): a wait would end the search's episodes. Deterministic: the
-    same environment and macros give the same path.
+    Returns the agent actions and whether they reach the flag. ``envs`` is one environment or
+    several of the same level, which expand the beam's states in threads (nes-py releases the
+    GIL while it emulates); their results are merged in the beam's order, so any number of
+    them gives the same path. They must not truncate episodes (stall_steps None): a wait
+    would end the search's episodes. Deterministic: the same level and macros give the same path.
     """
-    _, info = env.reset()
-    frontier = [(int(info["x_pos"]), env.snapshot(), [])]
+    envs = envs if isinstance(envs, (list, tuple)) else [envs]
+    _, info = envs[0].reset()
+    frontier = [(int(info["x_pos"]), envs[0].snapshot(), [])]
     best = frontier[0]
-    for depth in range(max_depth):
-        children = {}
-        for _, state, actions in frontier:
-            for macro in macros:
-                info, after, played = _play(env, state, macro)
-                if info is None:
-                    continue
-                path = actions + [macro[0]] * played
-                if after is None:
-                    return path, True
-                key = (int(info["x_pos"]) // 8, int(info["y_pos"]) // 16)
-                if key not in children:
-                    children[key] = (int(info["x_pos"]), after, path)
-        if not children:
-            break
-        frontier = sorted(children.values(), key=lambda c: c[0], reverse=True)[:beam]
-        best = max(best, frontier[0], key=lambda c: c[0])
-        if progress is not None and depth % 20 == 0:
-            progress(f"search: depth {depth}, x_pos {frontier[0][0]}")
+    with ThreadPoolExecutor(max_workers=len(envs)) as pool:
+        for depth in range(max_depth):
+            parts = [frontier[i::len(envs)] for i in range(len(envs))]
+            played = list(pool.map(_expand, envs, parts, [macros] * len(envs)))
+            children = {}
+            for k, (_, _, actions) in enumerate(frontier):  # the beam's order, whichever thread played it
+                for macro, (info, after, steps) in zip(macros, played[k % len(envs)][k // len(envs)]):
+                    if info is None:
+                        continue
+                    path = actions + [macro[0]] * steps
+                    if after is None:
+                        return path, True
+                    key = (int(info["x_pos"]) // 8, int(info["y_pos"]) // 16)
+                    if key not in children:
+                        children[key] = (int(info["x_pos"]), after, path)
+            if not children:
+                break
+            frontier = sorted(children.values(), key=lambda c: c[0], reverse=True)[:beam]
+            best = max(best, frontier[0], key=lambda c: c[0])
+            if progress is not None and depth % 20 == 0:
+                progress(f"search: depth {depth}, x_pos {frontier[0][0]}")
     return best[2], False
 
 
@@ -126,14 +138,15 @@ def replay(env, actions: list[int]) -> tuple[list[int], list[float], bool]:
 def find_demo(world: int = 1, stage: int = 1, actions: str = "paper", reward: str = "paper", frame_skip: int = 4,
               max_depth: int = 400, progress=None) -> Demo:
     """Search world-stage with the run's action set, frame skip and reward; the path as a :class:`Demo`."""
-    env = make_env(world, stage, actions, reward, frame_skip)
+    envs = [make_env(world, stage, actions, reward, frame_skip) for _ in range(os.cpu_count() or 1)]
     try:
         start = time.perf_counter()
-        path, _ = search(env, macros_for(actions), max_depth, progress=progress)
+        path, _ = search(envs, macros_for(actions), max_depth, progress=progress)
         seconds = time.perf_counter() - start
-        xs, rewards, flag = replay(env, path)
+        xs, rewards, flag = replay(envs[0], path)
     finally:
-        env.close()
+        for env in envs:
+            env.close()
     return Demo(world, stage, actions, frame_skip, reward, path, xs, rewards, flag, round(seconds, 3))
 
 

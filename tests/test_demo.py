@@ -67,15 +67,17 @@ def test_macros_follow_the_action_set():
     assert len(demo.macros_for("right_only")) == len(demo.macros_for("complex")) == len(demo.MACROS)
 
 
-def test_a_short_search_is_deterministic_and_replays_exactly():
-    env = make_env(actions="paper")
+def test_a_short_search_is_deterministic_on_any_number_of_threads_and_replays_exactly():
+    envs = [make_env(actions="paper") for _ in range(3)]
     try:
-        path, flag = demo.search(env, demo.macros_for("paper"), max_depth=4)
-        again, _ = demo.search(env, demo.macros_for("paper"), max_depth=4)
-        xs, rewards, _ = demo.replay(env, path)
+        path, flag = demo.search(envs[0], demo.macros_for("paper"), max_depth=6)
+        again, _ = demo.search(envs[0], demo.macros_for("paper"), max_depth=6)
+        threaded, _ = demo.search(envs, demo.macros_for("paper"), max_depth=6)  # the beam split 3 ways
+        xs, rewards, _ = demo.replay(envs[0], path)
     finally:
-        env.close()
-    assert path == again and not flag
+        for env in envs:
+            env.close()
+    assert path == again == threaded and not flag
     assert 10 <= len(path) and xs[-1] > 60 + 40  # it went right from x_pos ~40
     assert sum(rewards) > 0
 
