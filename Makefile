@@ -18,10 +18,19 @@ PYTHON ?= $(shell \
 	if [ -n "$$p" ] && "$$p/bin/python3" -c 'import sys; sys.exit(sys.version_info < (3, 13))' >/dev/null 2>&1; then \
 		echo "$$p/bin/python3"; fi)
 
-.PHONY: test train bench venv clean
+.PHONY: test train bench venv clean xvfb
 
-test: $(STAMP)
+test: $(STAMP) xvfb
 	$(VPY) -m pytest
+
+# The window test (tests/test_window.py, evaluate.py --render) draws on Xvfb, a Debian package:
+# installed here when it is missing and make runs as root, else a one-line error.
+xvfb:
+	@command -v Xvfb >/dev/null 2>&1 || { \
+		if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+			echo "installing xvfb (apt-get): the window test needs it"; \
+			apt-get install -y -q xvfb >/dev/null 2>&1 || { apt-get update -q >/dev/null && apt-get install -y -q xvfb >/dev/null; }; \
+		else echo "error: the window test needs Xvfb: run 'sudo apt-get install xvfb' (Debian/Ubuntu)" >&2; exit 1; fi; }
 
 # The paper's DDQN run on 1-1 with its settings (10,000 episodes); extra flags via ARGS="...".
 train: $(STAMP)

@@ -103,6 +103,8 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--epsilon", type=float, default=0.0, help="exploration while playing (default 0)")
     parser.add_argument("--random", action="store_true", help="play the uniformly random policy instead")
     parser.add_argument("--record", metavar="FILE", help="write the episodes to FILE.gif or FILE.mp4, full size")
+    parser.add_argument("--render", action="store_true", help="watch the episodes in a window, at the game's speed")
+    parser.add_argument("--fps", type=float, default=60.0, help="with --render: frames a second (default 60, the NES's)")
     parser.add_argument("--world", type=int, choices=range(1, 9), help="world (default: the run's, or 1)")
     parser.add_argument("--stage", type=int, choices=range(1, 5), help="stage (default: the run's, or 1)")
     parser.add_argument("--actions", help="action set of a bare params file (default: paper)")
@@ -133,12 +135,15 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         parser.error("--episodes must be >= 1 and --epsilon in [0, 1]")
     if args.record and Path(args.record).suffix.lower() not in (".gif", ".mp4"):
         parser.error(f"cannot record to {args.record}: valid formats are .gif, .mp4")
+    if args.fps <= 0:
+        parser.error(f"invalid --fps {args.fps}: must be > 0")
 
     import json
 
     from jax_mario.checkpoint import load_params
     from jax_mario.evaluate import Recorder, evaluate
     from jax_mario.model import PARAMS_FILES, config_path, read_model_config
+    from jax_mario.window import NoDisplay, Sinks, Window, check_display
     from jax_mario.components import make_environment
 
     try:
@@ -159,14 +164,18 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         changes = {k: getattr(args, k) for k in ("world", "stage", "actions", "stall_steps")
                    if getattr(args, k) is not None}
         config = config.replace(**changes)
-        env = make_environment(config, render_mode="rgb_array" if args.record else None)
+        if args.render:
+            check_display()  # before anything is loaded or played
+        env = make_environment(config, render_mode="rgb_array" if args.record or args.render else None)
         params = None if args.random else load_params(params_path, int(env.action_space.n), dueling)
     except ValueError as e:
         parser.error(str(e))
-    except CheckpointError as e:
+    except (CheckpointError, NoDisplay) as e:
         return _fail(str(e))
 
-    recorder = Recorder(args.record) if args.record else None
+    sinks = ([Recorder(args.record)] if args.record else []) + ([Window(f"jax-mario: {args.source or 'random'}",
+                                                                         args.fps)] if args.render else [])
+    recorder = Sinks(sinks) if sinks else None
     log = (lambda m: print(m, file=sys.stderr))
     trace = [] if args.trace else None
     try:
