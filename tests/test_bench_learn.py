@@ -15,6 +15,7 @@ from jax_mario.bench_learning import demo_figures
 from jax_mario.components import demo_cache
 from jax_mario.config import Config
 from jax_mario.demo import cache_path, read_demo
+from jax_mario.learn_report import print_learn
 from jax_mario.bench_runs import parse_seeds
 from jax_mario.compare import main as compare_main
 from runs import rows
@@ -120,6 +121,10 @@ def test_the_evaluation_curve_and_the_best_snapshot_are_reported_from_evaluation
     assert (st["p"], st["params"], st["eval"]["episodes"]) == (0.25, "best", 5) and st["greedy"]["flag"]
     assert res["mean_sticky_win_rate"] == st["eval"]["win_rate"] >= 0.8
     assert seed["demo"] is None  # no demonstration
+    print_learn(res)  # the table bench.py learn prints without --json
+    table = capsys.readouterr().out
+    assert f"sticky actions p=0.25 (best): fresh win {100 * st['eval']['win_rate']:.0f} %" in table
+    assert "first greedy clear " in table and "demonstration:" not in table
 
 
 def test_without_sticky_actions_there_is_no_sticky_evaluation(capsys, tmp_path):
