@@ -123,9 +123,10 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
             progress(f"seed {run.seed}: {name}{' policy' if params is None else ' params'}, {episodes} fresh "
                      f"episodes{'' if params is None else f' at epsilon {epsilon} and 1 greedy'}")
             figures[name] = players.fresh(params, episodes, epsilon, config.seed, which)
+        shaky_name = "last" if best is None else "best"  # the params the sticky evaluation plays
         if sticky:
-            chosen_name, params = ("last", last) if best is None else ("best", best)
-            progress(f"seed {run.seed}: {chosen_name} params under sticky actions p={sticky}, {episodes} fresh "
+            params = last if best is None else best
+            progress(f"seed {run.seed}: {shaky_name} params under sticky actions p={sticky}, {episodes} fresh "
                      f"episodes at epsilon {epsilon} and 1 greedy")
             shaky = emulators.enter_context(contextlib.closing(Players(config, min(episodes + 1, MAX_SLOTS),
                                                                        sticky=sticky)))
@@ -164,7 +165,7 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
                        "greedy": _greedy(best_greedy), "recorded": record}
     if sticky:
         shaky_greedy, shaky = figures["sticky"]
-        res["sticky"] = {"p": sticky, "params": "last" if best is None else "best",
+        res["sticky"] = {"p": sticky, "params": shaky_name,
                          "eval": {"epsilon": epsilon, "episodes": episodes, **_summary(shaky)},
                          "greedy": _greedy(shaky_greedy)}
     res["demo"] = demo_figures(config, run.run_dir, res["during"])

@@ -142,7 +142,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     from jax_mario.checkpoint import load_params
     from jax_mario.evaluate import Recorder, evaluate
-    from jax_mario.model import PARAMS_FILES, config_path, read_model_config
+    from jax_mario.model import read_model_config
     from jax_mario.window import NoDisplay, Sinks, Window, check_display
     from jax_mario.components import make_environment
 
@@ -152,15 +152,15 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         if args.source is not None:
             source = Path(args.source)
             if source.is_dir():
-                config, params_path = rundir.read_config(source), source / PARAMS_FILES[args.params]
+                config, params_path = rundir.read_config(source), source / rundir.PARAMS_FILES[args.params]
                 dueling = config.dueling
                 if not params_path.exists() and args.params == "best":
                     return _fail(f"{params_path}: no such file (the run was trained without --eval-every, or has "
                                  "not reached its first evaluation)")
             else:  # a shipped agent keeps its config beside it (jax_mario.model); a bare file plays the defaults
-                params_path = source
-                config = read_model_config(source) or config
-                dueling = config.dueling if config_path(source).exists() else None
+                params_path, shipped = source, read_model_config(source)
+                if shipped is not None:
+                    config, dueling = shipped, shipped.dueling
         changes = {k: getattr(args, k) for k in ("world", "stage", "actions", "stall_steps")
                    if getattr(args, k) is not None}
         config = config.replace(**changes)

@@ -32,12 +32,12 @@ from jax_mario.components import make_environment
 from jax_mario.config import Config
 from jax_mario.evaluate import episode_rngs, play, summarize
 from jax_mario.networks import q_network
+from jax_mario.rundir import BEST, BEST_ROW, read_best  # noqa: F401 (read_best: evaluation's public face)
 
 # The streams of the evaluation draws: during training (with the step), and the fresh ones of a
 # chosen snapshot, which must not reuse the episodes that chose it.
 DURING_STREAM, FRESH_STREAM = 1, 2
 MAX_SLOTS = 16  # environments played in lockstep: one forward pass serves them all
-BEST, BEST_ROW = "best.msgpack", "best.json"
 
 
 def due(before: int, after: int, every: int | None) -> bool:
@@ -155,9 +155,3 @@ def make_evaluation(config: Config, run_dir: Path, apply_fn, state: dict | None 
     if config.eval_every is None:
         return NoEvaluation()
     return Evaluation(config, run_dir, apply_fn, state)
-
-
-def read_best(run_dir: Path) -> dict | None:
-    """best.json's row: the evaluation whose params best.msgpack holds; None if the run has none."""
-    path = Path(run_dir) / BEST_ROW
-    return json.loads(path.read_text()) if path.exists() else None

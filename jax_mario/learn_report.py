@@ -13,6 +13,11 @@ def _when_text(at: dict | None) -> str:
     return "none" if at is None else f"{at['agent_steps']:,} / {at['minutes']:.1f} min"
 
 
+def _greedy_text(greedy: dict) -> str:
+    """A greedy episode's max x_pos, and 'flag' if it reached it."""
+    return f"{greedy['max_x_pos']}{' flag' if greedy['flag'] else ''}"
+
+
 def _percent(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.0f}"
 
@@ -31,7 +36,7 @@ def print_learn(res: dict) -> None:
           f"{'random x':>9} {'ratio':>6}")
     for r in seeds:
         e, g = r["eval"], r["greedy"]
-        greedy = f"{g['max_x_pos']}{' flag' if g['flag'] else ''}"
+        greedy = _greedy_text(g)
         ratio = f"{r['ratio']:.2f}" if r["ratio"] is not None else "-"
         print(f"  {r['seed']:>4} {r['agent_steps']:>9,} {r['train_seconds'] / 60:>9.1f}  "
               f"{_first_flag_text(r['first_flag']):<29} "
@@ -46,13 +51,13 @@ def print_learn(res: dict) -> None:
                   f"{_when_text(d['first_win_rate_50'])}; last 5: win {_percent(d['last5_win_rate'])} %, mean x "
                   f"{d['last5_mean_max_x']:.0f}")
         if b is not None:
-            bg = f"{b['greedy']['max_x_pos']}{' flag' if b['greedy']['flag'] else ''}"
+            bg = _greedy_text(b["greedy"])
             print(f"       best snapshot (step {b['agent_steps']:,}, chosen at win {_percent(b['chosen_by']['win_rate'])} "
                   f"%): fresh win {_percent(b['eval']['win_rate'])} %, mean x {b['eval']['mean_max_x_pos']:.0f}, "
                   f"greedy {bg}")
         if r.get("sticky"):
             st = r["sticky"]
-            sg = f"{st['greedy']['max_x_pos']}{' flag' if st['greedy']['flag'] else ''}"
+            sg = _greedy_text(st["greedy"])
             print(f"       sticky actions p={st['p']} ({st['params']}): fresh win {_percent(st['eval']['win_rate'])} %, "
                   f"mean x {st['eval']['mean_max_x_pos']:.0f}, greedy {sg}")
         if r.get("demo"):

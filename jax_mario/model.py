@@ -20,9 +20,6 @@ from jax_mario.bench_runs import trained_so_far
 from jax_mario.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config
 
-PARAMS_FILES = {"last": "params.msgpack", "best": "best.msgpack"}
-
-
 def config_path(params_path: Path) -> Path:
     """Where a params file's config lives: beside it, the same name with .json."""
     return Path(params_path).with_suffix(".json")
@@ -43,13 +40,13 @@ def export(run_dir: Path, which: str, out: Path) -> dict:
     """Copy run ``which`` params (``last`` or ``best``) to ``out`` and write its config beside it;
     the record written. CheckpointError when the run has no such params."""
     run_dir, out = Path(run_dir), Path(out)
-    source = run_dir / PARAMS_FILES[which]
+    source = run_dir / rundir.PARAMS_FILES[which]
     if not source.exists():
         raise CheckpointError(f"{source}: no such file" + (" (the run was trained without --eval-every)"
                                                             if which == "best" else ""))
     rundir.read_config(run_dir)  # a one-line CheckpointError for a run without a readable config
     record = json.loads((run_dir / "config.json").read_text())
-    chosen = json.loads((run_dir / "best.json").read_text()) if which == "best" else None
+    chosen = rundir.read_best(run_dir) if which == "best" else None
     steps = chosen["agent_steps"] if chosen else trained_so_far(run_dir)[0]
     record["model"] = {"run_dir": str(run_dir), "params": which, "agent_steps": steps, "chosen_by": chosen}
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -65,7 +62,7 @@ def export_main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="export.py", description="Copy a run's params to a file of their own, with the config "
                     "they need beside it as JSON (bin/evaluate.py plays it).")
     parser.add_argument("run_dir", metavar="RUN_DIR", help="a run directory")
-    parser.add_argument("--params", choices=tuple(PARAMS_FILES), default="best",
+    parser.add_argument("--params", choices=tuple(rundir.PARAMS_FILES), default="best",
                         help="its best evaluation's params (best.msgpack) or its last (default best)")
     parser.add_argument("--out", required=True, metavar="FILE.msgpack", help="where to write them")
     args = parser.parse_args(argv)

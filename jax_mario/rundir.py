@@ -27,6 +27,9 @@ from jax_mario.config import Config
 
 CSV_COLUMNS = ("episode", "agent_steps", "wall_seconds", "reward", "max_x_pos", "end_x_pos", "flag_get", "length",
                "epsilon", "mean_loss", "mean_q", "mean_abs_td", "steps_per_s", "start_x_pos", "restarted")
+# The params files a run writes: its last online params and its best evaluation's (jax_mario.evaluation).
+BEST, BEST_ROW = "best.msgpack", "best.json"
+PARAMS_FILES = {"last": "params.msgpack", "best": BEST}
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "gymnasium", "gym-super-mario-bros", "nes-py", "numpy")
 
 
@@ -76,9 +79,15 @@ def discard_outputs(run_dir: Path) -> None:
     import shutil
 
     run_dir = Path(run_dir)
-    for name in ("episodes.csv", "evaluations.csv", "params.msgpack", "best.msgpack", "best.json", "evaluate.json"):
+    for name in ("episodes.csv", "evaluations.csv", *PARAMS_FILES.values(), BEST_ROW, "evaluate.json"):
         (run_dir / name).unlink(missing_ok=True)
     shutil.rmtree(run_dir / "tb", ignore_errors=True)
+
+
+def read_best(run_dir: Path) -> dict | None:
+    """best.json's row: the evaluation whose params best.msgpack holds; None if the run has none."""
+    path = Path(run_dir) / BEST_ROW
+    return json.loads(path.read_text()) if path.exists() else None
 
 
 def read_preset(run_dir: Path) -> str | None:
