@@ -14,11 +14,9 @@ from dataclasses import dataclass
 from jax_mario.actors import KINDS as ACTOR_KINDS
 from jax_mario.env import ACTION_SETS, REWARDS, STAGES, WORLDS
 from jax_mario.restarts import KINDS as RESTARTS, WEIGHTS as RESTART_WEIGHTS
+from jax_mario.schedules import SCHEDULES
+from jax_mario.variants import VARIANTS
 
-# The learner's variants (jax_mario.learner) and the epsilon schedules (jax_mario.exploration) are
-# named here, where the flags are, so that reading a config loads no JAX.
-VARIANTS = ("dqn", "dqn-target", "ddqn")
-SCHEDULES = ("paper", "linear")
 ENVIRONMENTS = ("mario", "corridor")
 REPLAYS = ("auto", "stacks", "frames")
 LOOPS = ("overlapped", "sequential")

@@ -27,8 +27,8 @@ from flax import struct
 from flax.training import train_state
 
 from jax_mario.batch import Batch
-from jax_mario.config import VARIANTS
 from jax_mario.networks import init_params, q_network
+from jax_mario.variants import VARIANTS
 
 
 class LearnerState(train_state.TrainState):

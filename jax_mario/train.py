@@ -35,11 +35,12 @@ from jax_mario.components import demo_cache, make_demo, make_environment, make_r
 from jax_mario.config import Config
 from jax_mario.evaluation import make_evaluation
 from jax_mario.devices import acting_device, reserve_acting_device  # noqa: F401 (bin/ and tests import it here)
-from jax_mario.exploration import make_schedule, make_stepped_policy
+from jax_mario.exploration import make_stepped_policy
 from jax_mario.batch import Batch
 from jax_mario.learner import create_state, pretrain, update, update_many
 from jax_mario.progress import METRICS, Episode, Progress, all_finite, episode_row, metric_rows
 from jax_mario.progressbar import ProgressBar
+from jax_mario.schedules import make_schedule
 
 
 def epsilon_at(config: Config, schedule, p: Progress) -> float:
