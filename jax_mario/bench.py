@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from jax_mario import bench_throughput as throughput
-from jax_mario.cli import Parser
+from jax_mario.cli import Parser, fail
 from jax_mario.config import add_config_flags
 from jax_mario.env import make_env
 
@@ -197,13 +197,11 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
     except ValueError as e:
         parser.error(str(e))
     except LearnError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
+        return fail(str(e))
     try:
         res = learning.bench_learn(command, runs, preset, episodes, record, log, progress_bar, sticky)
     except LearnError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
+        return fail(str(e))
     if res is None:  # a signal stopped training, with a checkpoint: the same command continues
         return 0
     if as_json:
@@ -272,8 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             res = ckpt.bench_checkpoint(args["buffer_size"], args["replay"], args["new_steps"], args["dir"], log)
         except MemoryError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 1
+            return fail(str(e))
         print(json.dumps(res)) if as_json else ckpt.print_checkpoint(res)
         return 0
     if which == "env":

@@ -26,7 +26,9 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
-def _fail(message: str) -> int:
+def fail(message: str) -> int:
+    """Print ``error: message`` on stderr and return 1, the exit code of a run-time error: one spelling
+    of the error line for every command (train, evaluate, plot, export, bench, compare)."""
     print(f"error: {message}", file=sys.stderr)
     return 1
 
@@ -70,7 +72,7 @@ def train_main(argv: list[str] | None = None) -> int:
                 parser.error(f"{run_dir} already holds a run: pass --resume {run_dir}, or another --run-dir")
             config = config.replace(run_dir=str(run_dir))
     except CheckpointError as e:
-        return _fail(str(e))
+        return fail(str(e))
     except ValueError as e:
         parser.error(str(e))
 
@@ -84,7 +86,7 @@ def train_main(argv: list[str] | None = None) -> int:
     try:
         trainer = Trainer(config, run_dir, resume=resume is not None, progress_bar=progress_bar, preset=preset)
     except (CheckpointError, MemoryError, ActorError, DemoError) as e:
-        return _fail(str(e))
+        return fail(str(e))
     replay = trainer.replay
     print(f"replay buffer: {replay.capacity:,} transitions, {replay.nbytes / 1e9:.2f} GB of preallocated arrays",
           file=sys.stderr)
@@ -155,7 +157,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
                 config, params_path = rundir.read_config(source), source / rundir.PARAMS_FILES[args.params]
                 dueling = config.dueling
                 if not params_path.exists() and args.params == "best":
-                    return _fail(f"{params_path}: no such file (the run was trained without --eval-every, or has "
+                    return fail(f"{params_path}: no such file (the run was trained without --eval-every, or has "
                                  "not reached its first evaluation)")
             else:  # a shipped agent keeps its config beside it (jax_mario.model); a bare file plays the defaults
                 params_path, shipped = source, read_model_config(source)
@@ -171,7 +173,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         parser.error(str(e))
     except (CheckpointError, NoDisplay) as e:
-        return _fail(str(e))
+        return fail(str(e))
 
     sinks = ([Recorder(args.record)] if args.record else []) + ([Window(f"jax-mario: {args.source or 'random'}",
                                                                          args.fps)] if args.render else [])
@@ -255,9 +257,9 @@ def plot_main(argv: list[str] | None = None) -> int:
         else:
             message = _diagnose(name, Path(args.paths[0]), output, args.window, args.until)
             if message is not None:
-                return _fail(message)
+                return fail(message)
     except CheckpointError as e:
-        return _fail(str(e))
+        return fail(str(e))
     print(f"wrote {output}")
     return 0
 

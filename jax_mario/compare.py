@@ -22,7 +22,7 @@ from scipy import stats
 
 from jax_mario.bench_runs import LearnError, checkpoint_meta
 from jax_mario.chunkstore import CheckpointError
-from jax_mario.cli import Parser, _fail
+from jax_mario.cli import Parser, fail
 from jax_mario.config import Config
 from jax_mario.episode_stats import by_steps, first_flag, from_start, passed
 from jax_mario.compare_figure import plot_groups, run_curves, shared_settings
@@ -276,9 +276,9 @@ def main(argv: list[str] | None = None) -> int:
             name, episodes = group_name(d, args.group_by), read_episodes(d)
             score = _score(d, episodes, args)
         except (CheckpointError, LearnError) as e:
-            return _fail(str(e))
+            return fail(str(e))
         except (ValueError, OSError) as e:
-            return _fail(f"{d}: {e}")
+            return fail(f"{d}: {e}")
         groups.setdefault(name, []).append(score)
         curves.setdefault(name, []).append(run_curves(episodes, args.window))
         if args.every:

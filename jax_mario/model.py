@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 from pathlib import Path
 
 from jax_mario import rundir
@@ -57,7 +56,7 @@ def export(run_dir: Path, which: str, out: Path) -> dict:
 
 def export_main(argv: list[str] | None = None) -> int:
     """bin/export.py: a run's params as a shipped agent."""
-    from jax_mario.cli import Parser
+    from jax_mario.cli import Parser, fail
 
     parser = Parser(prog="export.py", description="Copy a run's params to a file of their own, with the config "
                     "they need beside it as JSON (bin/evaluate.py plays it).")
@@ -71,8 +70,7 @@ def export_main(argv: list[str] | None = None) -> int:
     try:
         record = export(Path(args.run_dir), args.params, Path(args.out))
     except CheckpointError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
+        return fail(str(e))
     print(f"{args.out} (and {config_path(Path(args.out))}): {args.params} params of {args.run_dir}, "
           f"{record['model']['agent_steps']} agent steps")
     return 0
