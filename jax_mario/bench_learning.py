@@ -19,9 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from jax_mario import episode_stats, eval_stats, rundir
-from jax_mario.bench_runs import (LearnError, SeedRun, config_differences, plan_run, seed_run_dir,
-                                  trained_so_far)
-from jax_mario.config import Config
+from jax_mario.bench_runs import LearnError, SeedRun, plan_run, seed_run_dir
+from jax_mario.config import Config, config_differences
 from jax_mario.presets import apply_preset
 
 # What bench.py learn changes from the paper's defaults to learn 1-1 within a CPU budget; every
@@ -87,7 +86,10 @@ def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: b
         raise LearnError(str(e)) from None
     if trainer.run() != 0:
         raise LearnError(f"training seed {run.seed} failed (see above): {run.run_dir}")
-    return trained_so_far(run.run_dir)[0] >= total  # short of it: a signal stopped the run, with a checkpoint
+    try:  # short of the budget: a signal stopped the run, with a checkpoint
+        return rundir.trained_so_far(run.run_dir)[0] >= total
+    except CheckpointError as e:
+        raise LearnError(str(e)) from None
 
 
 def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | None = None,
@@ -114,6 +116,7 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
             chosen = read_best(run.run_dir)
             best = load(run.run_dir / BEST) if chosen is not None else None
             evals = rundir.read_evaluations(run.run_dir) if config.eval_every is not None else None
+            steps, seconds = rundir.trained_so_far(run.run_dir)
         except CheckpointError as e:
             raise LearnError(str(e)) from None
         figures = {}
@@ -144,7 +147,6 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
         rundir.save_evaluation(run.run_dir, rundir.with_settings(result, config, config.seed, str(run.run_dir),
                                                                  recorded))
     from_start, restarted = episode_stats.flag_counts(log)
-    steps, seconds = trained_so_far(run.run_dir)
     res = {
         "seed": run.seed, "run_dir": str(run.run_dir), "status": run.status,
         "agent_steps": steps, "train_episodes": len(log["episode"]), "train_seconds": seconds,

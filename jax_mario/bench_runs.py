@@ -8,13 +8,12 @@ a run of another config is an error: its numbers would not be this command's.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 from jax_mario import rundir
 from jax_mario.chunkstore import CheckpointError
-from jax_mario.config import Config
+from jax_mario.config import Config, config_differences
 
 # Not part of what a run is: where it lives, and its budget, which a resume may raise (as train.py --resume).
 IGNORED = ("run_dir", "total_steps")
@@ -51,25 +50,6 @@ def seed_run_dir(run_root: Path, preset: str | None, seed: int) -> Path:
     return Path(run_root) / f"{preset or 'learn'}-seed{seed}"
 
 
-def checkpoint_meta(run_dir: Path) -> dict | None:
-    """The newest checkpoint's progress.json (``step``: agent steps, ``progress``: the loop's
-    state, its ``wall`` the training seconds), or None when the run has no checkpoint."""
-    latest = Path(run_dir) / "checkpoint" / "latest"
-    if not latest.exists():
-        return None
-    path = latest.parent / latest.read_text().strip() / "progress.json"
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        raise LearnError(f"{path}: cannot read the checkpoint's progress ({e})") from None
-
-
-def config_differences(a: Config, b: Config, ignore=IGNORED) -> list[str]:
-    """The settings in which two configs differ, but those in ``ignore``."""
-    x, y = a.to_dict(), b.to_dict()
-    return [k for k in x if k not in ignore and x[k] != y[k]]
-
-
 def plan_run(seed: int, run_dir: Path, config: Config, derived=()) -> SeedRun:
     """What to do with one seed's run directory for ``config`` (whose total_steps is the budget).
 
@@ -91,7 +71,10 @@ def plan_run(seed: int, run_dir: Path, config: Config, derived=()) -> SeedRun:
         shown = "; ".join(f"{k} {getattr(stored, k)!r} there, {getattr(config, k)!r} here" for k in differ)
         raise LearnError(f"{run_dir} holds a run of another config ({shown}): "
                          "pass the flags it was made with, or another --run-root")
-    meta = checkpoint_meta(run_dir)
+    try:
+        meta = rundir.checkpoint_meta(run_dir)
+    except CheckpointError as e:  # a broken progress.json
+        raise LearnError(str(e)) from None
     if meta is None:
         raise LearnError(f"{run_dir} holds a run without a checkpoint (stopped before its first one?): "
                          "delete it, or pass another --run-root")
@@ -103,8 +86,3 @@ def plan_run(seed: int, run_dir: Path, config: Config, derived=()) -> SeedRun:
                          f"pass --total-steps {steps} or more, or another --run-root")
     return SeedRun(seed, run_dir, config, "done" if steps >= total else "continue", steps)
 
-
-def trained_so_far(run_dir: Path) -> tuple[int, float]:
-    """Agent steps and training wall seconds of the run so far, over all its sessions (its checkpoint's)."""
-    meta = checkpoint_meta(run_dir)
-    return (int(meta["step"]), float(meta["progress"]["wall"])) if meta is not None else (0, 0.0)

@@ -20,14 +20,14 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from jax_mario.bench_runs import LearnError, checkpoint_meta
 from jax_mario.chunkstore import CheckpointError
 from jax_mario.cli import Parser, fail
 from jax_mario.config import Config
 from jax_mario.episode_stats import by_steps, first_flag, from_start, passed
 from jax_mario.compare_figure import plot_groups, run_curves, shared_settings
 from jax_mario.eval_stats import evals_score
-from jax_mario.rundir import read_config, read_episodes, read_evaluation, read_evaluations, read_preset
+from jax_mario.rundir import (checkpoint_meta, read_config, read_episodes, read_evaluation, read_evaluations,
+                              read_preset)
 
 METRICS = ("win_rate", "max_x", "first_flag", "eval_win_rate", "eval_max_x", "evals_win_rate", "evals_max_x",
            "first_greedy_clear")
@@ -275,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             name, episodes = group_name(d, args.group_by), read_episodes(d)
             score = _score(d, episodes, args)
-        except (CheckpointError, LearnError) as e:
+        except CheckpointError as e:
             return fail(str(e))
         except (ValueError, OSError) as e:
             return fail(f"{d}: {e}")

@@ -205,6 +205,13 @@ class Config:
         return json.dumps(self.to_dict(), indent=2)
 
 
+def config_differences(a: Config, b: Config, ignore=()) -> list[str]:
+    """The settings in which two configs differ, but those in ``ignore``: whether a run directory holds
+    the run a command asks for (bench.py learn, a sweep's trial) or another."""
+    x, y = a.to_dict(), b.to_dict()
+    return [k for k in x if k not in ignore and x[k] != y[k]]
+
+
 def _flag(name: str) -> str:
     return name.replace("_", "-")
 

@@ -23,9 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from jax_mario import rundir
-from jax_mario.bench_runs import LearnError, checkpoint_meta, config_differences
 from jax_mario.chunkstore import CheckpointError, atomic_write
-from jax_mario.config import Config
+from jax_mario.config import Config, config_differences
 from jax_mario.episode_stats import flag_counts, from_start
 from jax_mario.presets import apply_preset
 
@@ -105,7 +104,7 @@ def _unbudgeted(value, key: str):
 
 
 def finished(config: Config, meta: dict | None) -> bool:
-    """Whether a checkpoint's progress (bench_runs.checkpoint_meta) reached the config's budget."""
+    """Whether a checkpoint's progress (rundir.checkpoint_meta) reached the config's budget."""
     if meta is None:
         return False
     steps, episodes = int(meta["step"]), int(meta["progress"]["episodes"])
@@ -135,7 +134,7 @@ def status(trial: Trial) -> str:
     if differ:
         raise SweepError(f"{run_dir} holds a run of another config (differs in {', '.join(differ)}): "
                          "give another EXP_DIR")
-    meta = checkpoint_meta(run_dir)
+    meta = rundir.checkpoint_meta(run_dir)
     if meta is None:
         return "new"  # stopped before its first checkpoint: nothing to continue from
     return "done" if finished(trial.config, meta) else "continue"
@@ -161,8 +160,8 @@ def summary(trial: Trial) -> dict:
 
 def _checkpointed_steps(run_dir: Path) -> int:
     try:
-        meta = checkpoint_meta(run_dir)
-    except LearnError:  # read between two writes: the next report has it
+        meta = rundir.checkpoint_meta(run_dir)
+    except CheckpointError:  # read between two writes: the next report has it
         return 0
     return int(meta["step"]) if meta else 0
 

@@ -15,7 +15,6 @@ import shutil
 from pathlib import Path
 
 from jax_mario import rundir
-from jax_mario.bench_runs import trained_so_far
 from jax_mario.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config
 
@@ -46,7 +45,7 @@ def export(run_dir: Path, which: str, out: Path) -> dict:
     rundir.read_config(run_dir)  # a one-line CheckpointError for a run without a readable config
     record = json.loads((run_dir / "config.json").read_text())
     chosen = rundir.read_best(run_dir) if which == "best" else None
-    steps = chosen["agent_steps"] if chosen else trained_so_far(run_dir)[0]
+    steps = chosen["agent_steps"] if chosen else rundir.trained_so_far(run_dir)[0]
     record["model"] = {"run_dir": str(run_dir), "params": which, "agent_steps": steps, "chosen_by": chosen}
     out.parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(source, out)

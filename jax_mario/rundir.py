@@ -1,4 +1,4 @@
-"""The run directory: config.json, episodes.csv and TensorBoard events.
+"""The run directory: config.json, episodes.csv and TensorBoard events, and how far its checkpoint got.
 
 ::
 
@@ -105,6 +105,26 @@ def read_config(run_dir: Path) -> Config:
         return Config.from_dict(json.loads(path.read_text())["config"])
     except (ValueError, KeyError, TypeError) as e:
         raise CheckpointError(f"{path}: not a run's config ({e})") from None
+
+
+def checkpoint_meta(run_dir: Path) -> dict | None:
+    """The newest checkpoint's progress.json (``step``: agent steps, ``progress``: the loop's
+    state, its ``wall`` the training seconds), or None when the run has no checkpoint; a
+    CheckpointError for one that cannot be read (a run read between two writes, say)."""
+    latest = Path(run_dir) / "checkpoint" / "latest"
+    if not latest.exists():
+        return None
+    path = latest.parent / latest.read_text().strip() / "progress.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise CheckpointError(f"{path}: cannot read the checkpoint's progress ({e})") from None
+
+
+def trained_so_far(run_dir: Path) -> tuple[int, float]:
+    """Agent steps and training wall seconds of the run so far, over all its sessions (its checkpoint's)."""
+    meta = checkpoint_meta(run_dir)
+    return (int(meta["step"]), float(meta["progress"]["wall"])) if meta is not None else (0, 0.0)
 
 
 EVAL_COLUMNS = ("agent_steps", "episodes", "wall_seconds", "greedy_flag", "greedy_max_x", "win_rate", "mean_max_x",

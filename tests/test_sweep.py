@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from jax_mario import grid, rundir
-from jax_mario.bench_runs import LearnError, checkpoint_meta
+from jax_mario.chunkstore import CheckpointError
 from jax_mario.cli import train_main
 from jax_mario.grid import SweepError
 from jax_mario.sweep import check_resources, main as sweep_main
@@ -56,8 +56,8 @@ def wait_for(predicate, timeout=240.0, what="the condition"):
 def checkpointed(run_dir: Path) -> bool:
     """A checkpoint with steps still to go: a kill now leaves the trial unfinished."""
     try:
-        meta = checkpoint_meta(run_dir)
-    except LearnError:  # caught between writes
+        meta = rundir.checkpoint_meta(run_dir)
+    except CheckpointError:  # caught between writes
         return False
     return meta is not None and meta["step"] <= TOTAL - 200
 
