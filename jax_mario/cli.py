@@ -143,7 +143,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     import json
 
     from jax_mario.checkpoint import load_params
-    from jax_mario.evaluate import Recorder, evaluate
+    from jax_mario.evaluate import Recorder, evaluate, write_trace
     from jax_mario.model import read_model_config
     from jax_mario.window import NoDisplay, Sinks, Window, check_display
     from jax_mario.components import make_environment
@@ -187,8 +187,6 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         if recorder is not None:
             recorder.close()
     if trace is not None:
-        from jax_mario.diagnostics import write_trace
-
         write_trace(Path(args.trace), trace, env.get_action_meanings())
     result = rundir.with_settings(result, config, args.seed, args.source, args.record)
     if args.save:

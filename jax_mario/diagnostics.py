@@ -18,8 +18,6 @@ from jax_mario.episode_stats import restarted_mask, select
 from jax_mario.plot import trailing_mean
 from jax_mario.rundir import read_config, read_episodes
 
-TRACE_COLUMNS = ("episode", "step", "x_pos", "action", "explored")
-
 
 def _pyplot():
     import matplotlib
@@ -110,15 +108,6 @@ def training_curves(run_dir: Path, out: Path, window: int = 50) -> dict:
     fig.savefig(out, dpi=100)
     plt.close(fig)
     return last
-
-
-def write_trace(path: Path, rows: list[dict], action_names: list[str]) -> None:
-    """A per-step CSV: episode, step, x_pos, action, explored, then one Q-value column per action."""
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow([*TRACE_COLUMNS, *(f"q_{name}" for name in action_names)])
-        for r in rows:
-            w.writerow([r[c] for c in TRACE_COLUMNS] + [f"{q:.4f}" for q in r["q"]])
 
 
 def policy_trace(trace_csv: Path, out: Path) -> dict:

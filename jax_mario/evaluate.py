@@ -3,7 +3,8 @@
 The paper showed three recordings: a random agent, its DQN and its DDQN. Here
 :func:`evaluate` plays any of them for N episodes and reports the win rate, the
 mean and max of each episode's furthest x_pos and the mean reward;
-:class:`Recorder` writes every emulator frame at full resolution as GIF or MP4.
+:class:`Recorder` writes every emulator frame at full resolution as GIF or MP4, and
+:func:`write_trace` every step's Q-values, as CSV.
 
 The emulator is deterministic, so at epsilon 0 every episode of a greedy policy is
 the same episode; the paper's agents always kept epsilon 0.02.
@@ -11,6 +12,7 @@ the same episode; the paper's agents always kept epsilon 0.02.
 
 from __future__ import annotations
 
+import csv
 import warnings
 from collections import deque
 from dataclasses import dataclass
@@ -25,6 +27,7 @@ from jax_mario.networks import head_of, q_network
 RECORD_FORMATS = (".gif", ".mp4")
 NES_FPS = 60
 GIF_EVERY = 3  # GIF delays come in 10 ms units and browsers floor them at 20 ms: play 20 of 60 frames/s
+TRACE_COLUMNS = ("episode", "step", "x_pos", "action", "explored")  # then q_<action> for each action
 
 
 class Recorder:
@@ -103,6 +106,16 @@ def evaluate(env, params=None, episodes: int = 10, epsilon: float = 0.0, seed: i
                      f"{'flag' if info['flag_get'] else 'no flag'}, {length} steps")
     return {"policy": "random" if params is None else "params", "epsilon": None if params is None else epsilon,
             **summarize(rows)}
+
+
+def write_trace(path: Path, rows: list[dict], action_names: list[str]) -> None:
+    """An :func:`evaluate` trace as a per-step CSV (``bin/evaluate.py --trace``; bin/plot.py --trace draws
+    it): episode, step, x_pos, action, explored, then one Q-value column per action."""
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([*TRACE_COLUMNS, *(f"q_{name}" for name in action_names)])
+        for r in rows:
+            w.writerow([r[c] for c in TRACE_COLUMNS] + [f"{q:.4f}" for q in r["q"]])
 
 
 def summarize(rows: list[dict]) -> dict:
