@@ -238,7 +238,7 @@ def plot_main(argv: list[str] | None = None) -> int:
 
     try:
         if name == "figure1":
-            from jax_mario.plot import figure1
+            from jax_mario.analysis.plot import figure1
 
             window = args.window or 500
             for variant, c in figure1([Path(r) for r in args.paths], output, window).items():
@@ -246,7 +246,7 @@ def plot_main(argv: list[str] | None = None) -> int:
                       f"{c['reward'][-1]:.0f}, wins {c['win_percent'][-1]:.1f} % (episodes from the level start; "
                       f"{c['restarted_left_out']} restarted left out)")
         elif name == "evals":
-            from jax_mario.plot import evaluation_curves
+            from jax_mario.analysis.plot import evaluation_curves
 
             for variant, c in evaluation_curves([Path(r) for r in args.paths], output).items():
                 print(f"{variant}: {c['runs']} run(s) to {c['agent_steps'][-1]:,.0f} agent steps; last point: win "
@@ -264,7 +264,7 @@ def plot_main(argv: list[str] | None = None) -> int:
 
 def _diagnose(name: str, path: Path, output: Path, window: int | None, until: int | None = None) -> str | None:
     """Draw one of plot.py's diagnostics; return an error message, or None."""
-    from jax_mario import diagnostics
+    from jax_mario.analysis import diagnostics
 
     if name == "trace":
         if not path.is_file():
@@ -275,7 +275,7 @@ def _diagnose(name: str, path: Path, output: Path, window: int | None, until: in
         last = diagnostics.training_curves(path, output, window or 50)
         print("last moving averages: " + ", ".join(f"{k} {v:.4g}" for k, v in last.items()))
     else:
-        from jax_mario.levelmap import cached_level_strip
+        from jax_mario.analysis.levelmap import cached_level_strip
 
         config, strip = rundir.read_config(path), None
         if config.env == "mario":

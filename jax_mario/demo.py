@@ -8,7 +8,7 @@ rest are deduplicated by position and the ``beam`` furthest right are kept. The 
 on the training run's own environment (action set, frame skip, reward), through its save
 states (``MarioEnv.snapshot``), so the path it returns is a list of the run's agent actions
 that replays exactly from the level start. The level strip of the death map
-(jax_mario.levelmap) is drawn along the same search.
+(jax_mario.analysis.levelmap) is drawn along the same search.
 
 A search takes minutes, so :func:`cached_demo` keeps each demonstration as JSON, keyed by
 world, stage, action set, frame skip and reward.

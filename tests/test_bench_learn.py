@@ -10,14 +10,14 @@ from pathlib import Path
 
 import pytest
 
-from jax_mario.bench import main as bench_main
-from jax_mario.bench_learning import demo_figures
+from jax_mario.bench.cli import main as bench_main
+from jax_mario.bench.learn_report import print_learn
+from jax_mario.bench.learning import demo_figures
+from jax_mario.bench.runs import parse_seeds
 from jax_mario.components import demo_cache
 from jax_mario.config import Config
 from jax_mario.demo import cache_path, read_demo
-from jax_mario.learn_report import print_learn
-from jax_mario.bench_runs import parse_seeds
-from jax_mario.compare import main as compare_main
+from jax_mario.experiments.compare import main as compare_main
 from runs import rows
 
 DEMO_1_1 = Path(__file__).parent / "data" / "demo-1-1-paper-skip4-paper.json"

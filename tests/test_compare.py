@@ -5,8 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from jax_mario import compare, compare_figure, episode_stats, rundir
+from jax_mario import rundir
+from jax_mario.analysis import compare_figure, episode_stats
 from jax_mario.config import Config
+from jax_mario.experiments import compare
 from jax_mario.presets import apply_preset
 
 
@@ -352,7 +354,7 @@ def test_evals_metrics_of_a_run_without_evaluations_are_one_line(tmp_path, capsy
 
 def test_plot_evals_draws_the_mean_of_runs(tmp_path, capsys):
     from jax_mario.cli import plot_main
-    from jax_mario.plot import evaluation_curves
+    from jax_mario.analysis.plot import evaluation_curves
 
     a = evals_run(tmp_path / "a", [(100, 0, 0.0, 500), (200, 1, 0.5, 1000)])
     b = evals_run(tmp_path / "b", [(100, 0, 0.2, 700), (200, 0, 0.1, 800)], seed=1)

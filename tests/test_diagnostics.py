@@ -6,9 +6,9 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from jax_mario import diagnostics
+from jax_mario.analysis import diagnostics
+from jax_mario.analysis.levelmap import level_strip
 from jax_mario.cli import evaluate_main, plot_main, train_main
-from jax_mario.levelmap import level_strip
 
 
 @pytest.fixture(scope="module")

@@ -9,10 +9,10 @@ import csv
 import numpy as np
 import pytest
 
-from jax_mario import episode_stats
+from jax_mario.analysis import episode_stats
+from jax_mario.analysis.diagnostics import death_map
+from jax_mario.analysis.plot import figure1
 from jax_mario.config import Config
-from jax_mario.diagnostics import death_map
-from jax_mario.plot import figure1
 from jax_mario.rundir import CSV_COLUMNS, read_episodes, write_config
 
 

@@ -15,7 +15,7 @@ import jax
 import numpy as np
 import pytest
 
-from jax_mario.bench import main as bench_main
+from jax_mario.bench.cli import main as bench_main
 from jax_mario.checkpoint import load_checkpoint
 from jax_mario.cli import train_main
 from jax_mario.config import Config

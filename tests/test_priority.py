@@ -8,11 +8,11 @@ import pytest
 
 from jax_mario.chunkstore import read_array
 from jax_mario.cli import train_main
+from jax_mario.components import make_replay
 from jax_mario.config import Config
 from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.priority import PrioritizedReplay, annealed_beta, importance_weights, stratified_prefix_sums
 from jax_mario.replay import ReplayBuffer
-from jax_mario.components import make_replay
 
 import runs
 
@@ -369,7 +369,7 @@ def test_bad_priority_flags_exit_2(argv, names, tmp_path, capsys):
 def test_the_learner_benchmark_reports_the_sampling_share_of_an_update():
     """bench.py learner's headline ratio is the largest of its four sampling shares (uniform and
     prioritized, stacks and frames), each a sampling time over an update's time."""
-    from jax_mario.bench_throughput import bench_learner
+    from jax_mario.bench.throughput import bench_learner
 
     res = bench_learner(calls=2, k=2, progress=lambda m: None, big=0)  # no 1,000,000-transition buffer here
     shares = [res[f"{kind}_{name}"] for kind in ("sample_share", "prioritized_share") for name in ("stacks", "frames")]

@@ -103,8 +103,9 @@ def test_the_host_side_parts_import_no_jax():
     import sys
 
     modules = ["batch", "sumtree", "replay", "frame_replay", "priority", "restarts", "components", "config",
-               "rundir", "cli", "presets", "bench_runs", "episode_stats", "compare_figure", "compare", "grid",
-               "sweep_cli", "sweep", "eval_stats", "demo", "demo_replay", "backward"]
+               "rundir", "cli", "presets", "bench.runs", "analysis.episode_stats", "analysis.compare_figure",
+               "experiments.compare", "experiments.grid", "experiments.sweep_cli", "experiments.sweep",
+               "analysis.eval_stats", "demo", "demo_replay", "backward", "variants", "schedules"]
     code = ("import sys\n" + "".join(f"import jax_mario.{m}\n" for m in modules)
             + "print(sorted({m.split('.')[0] for m in sys.modules} & {'jax', 'jaxlib', 'flax', 'optax'}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

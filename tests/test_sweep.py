@@ -10,11 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from jax_mario import grid, rundir
+from jax_mario import rundir
 from jax_mario.chunkstore import CheckpointError
 from jax_mario.cli import train_main
-from jax_mario.grid import SweepError
-from jax_mario.sweep import check_resources, main as sweep_main
+from jax_mario.experiments import grid
+from jax_mario.experiments.grid import SweepError
+from jax_mario.experiments.sweep import check_resources, main as sweep_main
 from runs import ROOT, rows, untimed
 
 FLAGS = ["--env", "corridor", "--buffer-size", "300", "--stall-steps", "8", "--train-every", "2",

@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
+from jax_mario.analysis.plot import trailing_mean
 from jax_mario.checkpoint import CheckpointError, load_checkpoint, load_params
 from jax_mario.cli import evaluate_main, plot_main, train_main
+from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.learner import create_state
 from jax_mario.networks import QNetwork
-from jax_mario.plot import trailing_mean
-from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.replay import ReplayBuffer
 from jax_mario.rundir import CSV_COLUMNS
 from runs import ROOT, SMALL, rows, train, untimed
@@ -206,7 +206,7 @@ def test_evaluate_records_a_gif(runs, tmp_path, capsys):
 
 
 def test_saved_evaluations_are_kept_by_epsilon_and_scored_by_compare(runs, tmp_path, capsys):
-    from jax_mario import compare
+    from jax_mario.experiments import compare
 
     run = tmp_path / "dqn-seed1"
     shutil.copytree(runs["dqn"], run)

@@ -1,6 +1,6 @@
 """Figure 1 over groups of runs: a line per group, the mean over its runs, with a 95 % bootstrap
 band over runs (bin/compare.py --plot), captioned with the settings the runs share. Episodes from
-the level start only, as every figure the project reports (jax_mario.episode_stats).
+the level start only, as every figure the project reports (jax_mario.analysis.episode_stats).
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from jax_mario.analysis.episode_stats import from_start
+from jax_mario.analysis.plot import trailing_mean
 from jax_mario.config import Config
-from jax_mario.episode_stats import from_start
-from jax_mario.plot import trailing_mean
 from jax_mario.presets import apply_preset
 from jax_mario.rundir import read_config, read_preset
 

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario.episode_stats import restarted_mask, select
-from jax_mario.plot import trailing_mean
+from jax_mario.analysis.episode_stats import restarted_mask, select
+from jax_mario.analysis.plot import trailing_mean
 from jax_mario.rundir import read_config, read_episodes
 
 

@@ -7,7 +7,7 @@ as their mean with a band from the lowest to the highest run.
 
 Both panels count only episodes that began at the level start: an episode restarted
 from an archived state further in (``--restarts frontier``) is left out before the
-moving averages, so its flag is never a win (see jax_mario.episode_stats).
+moving averages, so its flag is never a win (see jax_mario.analysis.episode_stats).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario.episode_stats import from_start, restarted_mask
+from jax_mario.analysis.episode_stats import from_start, restarted_mask
 from jax_mario.rundir import read_config, read_episodes, read_evaluations
 
 
@@ -92,7 +92,7 @@ def evaluation_curves(run_dirs: list[Path], out: Path, resamples: int = 10_000, 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from jax_mario.compare_figure import band
+    from jax_mario.analysis.compare_figure import band
 
     groups: dict[str, list] = defaultdict(list)
     epsilons, mario = set(), True

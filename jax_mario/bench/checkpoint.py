@@ -1,6 +1,6 @@
 """bench.py checkpoint: an incremental checkpoint against a full rewrite, measured in the same run.
 
-A buffer of N transitions is filled (vectorised, as jax_mario.bench_throughput fills one), a
+A buffer of N transitions is filled (vectorised, as jax_mario.bench.throughput fills one), a
 first checkpoint written, K agent steps recorded through the buffer's own ``record``, and a
 second checkpoint written: the incremental one, which writes the chunks those steps changed.
 The reference is the same state written to an empty directory, every chunk hashed and
@@ -66,7 +66,7 @@ def bench_checkpoint(buffer_size: int = 1_000_000, replay: str = "frames", new_s
     import jax
     from flax import serialization
 
-    from jax_mario.bench_throughput import _filled_frames
+    from jax_mario.bench.throughput import _filled_frames
     from jax_mario.checkpoint import forget
     from jax_mario.frame_replay import frame_transition_bytes
     from jax_mario.learner import create_state

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from jax_mario import bench_throughput as throughput
+from jax_mario.bench import throughput
 from jax_mario.cli import Parser, fail
 from jax_mario.config import add_config_flags
 from jax_mario.env import make_env
@@ -172,9 +172,8 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
     """bench.py learn: check the flags, train or continue every seed, print the report."""
     from pathlib import Path
 
-    from jax_mario import bench_learning as learning
-    from jax_mario import learn_report
-    from jax_mario.bench_runs import LearnError, parse_seeds
+    from jax_mario.bench import learn_report, learning
+    from jax_mario.bench.runs import LearnError, parse_seeds
 
     total = args.pop("total_steps", 100_000)
     preset, seeds, run_root = args.pop("preset"), args.pop("seeds"), args.pop("run_root")
@@ -265,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     if which == "checkpoint":
         if args["buffer_size"] < 1 or args["new_steps"] < 1:
             parser.error("--buffer-size and --new-steps must be >= 1")
-        from jax_mario import bench_checkpoint as ckpt
+        from jax_mario.bench import checkpoint as ckpt
 
         try:
             res = ckpt.bench_checkpoint(args["buffer_size"], args["replay"], args["new_steps"], args["dir"], log)

@@ -1,9 +1,9 @@
 """The learning benchmark: train on 1-1 for one or more seeds, then each trained policy against random.
 
-``python bin/bench.py learn`` (see jax_mario.bench for the CLI). Without ``--preset`` the
+``python bin/bench.py learn`` (see jax_mario.bench.cli for the CLI). Without ``--preset`` the
 settings it changes from the paper's are :data:`LEARN_SETTINGS` (each a train.py flag);
 with one, the preset's (jax_mario.presets). Every seed's run has its own directory and
-is continued or skipped when the command is run again (jax_mario.bench_runs).
+is continued or skipped when the command is run again (jax_mario.bench.runs).
 
 Honest bookkeeping: the first flag and the win rates count only episodes that began at
 the level start; evaluation always plays from the level start (``evaluate`` resets).
@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario import episode_stats, eval_stats, rundir
-from jax_mario.bench_runs import LearnError, SeedRun, plan_run, seed_run_dir
+from jax_mario import rundir
+from jax_mario.analysis import episode_stats, eval_stats
+from jax_mario.bench.runs import LearnError, SeedRun, plan_run, seed_run_dir
 from jax_mario.config import Config, config_differences
 from jax_mario.presets import apply_preset
 

@@ -1,6 +1,6 @@
 """Throughput benchmarks: the learner's updates/s and parallel actors' agent steps/s.
 
-Each figure comes with a reference measured in the same run (see jax_mario.bench).
+Each figure comes with a reference measured in the same run (see jax_mario.bench.cli).
 """
 
 from __future__ import annotations

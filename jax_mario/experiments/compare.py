@@ -1,10 +1,10 @@
 """Statistics over training runs: `python bin/compare.py DIR... [--group-by FIELD] [--metric M]`.
 
 Each run gets one score, from its training episodes that began at the level start only
-(restarted == 0, see jax_mario.episode_stats), or, for the eval_ metrics, from its evaluation
+(restarted == 0, see jax_mario.analysis.episode_stats), or, for the eval_ metrics, from its evaluation
 after training (evaluate.json, written by ``bin/evaluate.py RUN_DIR --save``), or, for the
 evals_ metrics and first_greedy_clear, from its evaluations during training (evaluations.csv,
-``--eval-every``, see jax_mario.eval_stats); runs are
+``--eval-every``, see jax_mario.analysis.eval_stats); runs are
 grouped by a Config field (or the preset) and each group is summarised as rliable does
 (Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice"): the interquartile
 mean (IQM) with a 95 % percentile bootstrap confidence interval, and the probability of
@@ -20,12 +20,12 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from jax_mario.analysis.compare_figure import plot_groups, run_curves, shared_settings
+from jax_mario.analysis.episode_stats import by_steps, first_flag, from_start, passed
+from jax_mario.analysis.eval_stats import evals_score
 from jax_mario.chunkstore import CheckpointError
 from jax_mario.cli import Parser, fail
 from jax_mario.config import Config
-from jax_mario.episode_stats import by_steps, first_flag, from_start, passed
-from jax_mario.compare_figure import plot_groups, run_curves, shared_settings
-from jax_mario.eval_stats import evals_score
 from jax_mario.rundir import (checkpoint_meta, read_config, read_episodes, read_evaluation, read_evaluations,
                               read_preset)
 

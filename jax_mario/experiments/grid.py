@@ -10,7 +10,7 @@
 The run directories are the only state: a trial is done when its checkpoint reached the
 budget, to be continued when it has a checkpoint short of it (the Trainer's exact resume),
 and new otherwise. Running the same sweep again therefore finishes the grid, whatever
-stopped it. Nothing here imports Ray (jax_mario.sweep runs the trials).
+stopped it. Nothing here imports Ray (jax_mario.experiments.sweep runs the trials).
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from jax_mario import rundir
+from jax_mario.analysis.episode_stats import flag_counts, from_start
 from jax_mario.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config, config_differences
-from jax_mario.episode_stats import flag_counts, from_start
 from jax_mario.presets import apply_preset
 
 RECORD = "sweep.json"

@@ -1,7 +1,7 @@
 """``bin/sweep.py``: a grid of training runs on Ray, on this machine or a cluster.
 
 Why Ray tasks and not Ray Tune: every trial is already a resumable training run whose run
-directory is its whole state (jax_mario.grid), so Tune's own checkpoints, experiment state
+directory is its whole state (jax_mario.experiments.grid), so Tune's own checkpoints, experiment state
 and its pandas/pyarrow dependencies would be a second copy of what the run directory says.
 A Ray task per trial is enough: ``max_retries`` runs it again when its worker process dies
 (a killed process, a lost node), and the retry resumes from the trial's last checkpoint
@@ -22,8 +22,8 @@ import sys
 import time
 from pathlib import Path
 
-from jax_mario import grid
-from jax_mario.grid import SweepError, Trial
+from jax_mario.experiments import grid
+from jax_mario.experiments.grid import SweepError, Trial
 
 # How long the driver waits for interrupted trials to write their checkpoints before stopping Ray.
 GRACE_S = 60
@@ -179,7 +179,7 @@ def _interrupt(signum, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from jax_mario.sweep_cli import parse
+    from jax_mario.experiments.sweep_cli import parse
 
     args, trials, record = parse(argv)
     try:
