@@ -353,7 +353,7 @@ def test_evals_metrics_of_a_run_without_evaluations_are_one_line(tmp_path, capsy
 
 
 def test_plot_evals_draws_the_mean_of_runs(tmp_path, capsys):
-    from jax_mario.cli import plot_main
+    from jax_mario.analysis.cli import plot_main
     from jax_mario.analysis.plot import evaluation_curves
 
     a = evals_run(tmp_path / "a", [(100, 0, 0.0, 500), (200, 1, 0.5, 1000)])

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
+from jax_mario.analysis.cli import plot_main
 from jax_mario.analysis.plot import trailing_mean
 from jax_mario.checkpoint import CheckpointError, load_checkpoint, load_params
-from jax_mario.cli import evaluate_main, plot_main, train_main
+from jax_mario.cli import evaluate_main, train_main
 from jax_mario.frame_replay import FrameReplayBuffer
 from jax_mario.learner import create_state
 from jax_mario.networks import QNetwork

@@ -1,0 +1,97 @@
+"""bin/plot.py: the figures and diagnostics of finished runs, from their logs (see plot.py and diagnostics.py).
+
+Apart from the core's entry points (jax_mario.cli) because it is the analysis layer's: the
+training and evaluation commands import nothing of the plots. Exit codes as jax_mario.cli's.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from jax_mario import rundir
+from jax_mario.chunkstore import CheckpointError
+from jax_mario.cli import Parser, fail
+
+
+def plot_main(argv: list[str] | None = None) -> int:
+    parser = Parser(prog="plot.py", description="The paper's Figure 1 from runs (reward and win percentage "
+                    "as moving averages over episodes, one line a variant), or a run's diagnostics.")
+    parser.add_argument("paths", nargs="+", metavar="RUN_DIR", help="run directories (a trace CSV for --trace)")
+    parser.add_argument("-o", "--output", default=None, help="image to write (.png, .pdf, .svg)")
+    parser.add_argument("--window", type=int, default=None,
+                        help="moving-average window in episodes (default 500 for Figure 1, 50 for --curves)")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--deaths", action="store_true", help="death map: where episodes end, over training, "
+                      "under a strip of the level (made once by a search on the emulator, then cached)")
+    mode.add_argument("--curves", action="store_true", help="loss, |TD error|, mean Q, epsilon, max x_pos "
+                      "over agent steps")
+    mode.add_argument("--trace", action="store_true", help="Q-values and actions along an episode, from "
+                      "bin/evaluate.py --trace FILE.csv")
+    mode.add_argument("--evals", action="store_true", help="the evaluation curve: win rate and mean max x_pos of "
+                      "the evaluations during training (--eval-every) against agent steps, a line per variant")
+    parser.add_argument("--until", type=int, metavar="STEPS", help="--deaths: only the episodes that ended by "
+                        "agent step STEPS (a longer run's death map at 300k, say)")
+    args = parser.parse_args(argv)
+    name = ("deaths" if args.deaths else "curves" if args.curves else "trace" if args.trace else
+            "evals" if args.evals else "figure1")
+    output = Path(args.output or f"{name}.png")
+    if args.window is not None and args.window < 1:
+        parser.error("--window must be >= 1")
+    if output.suffix.lower() not in (".png", ".pdf", ".svg"):
+        parser.error(f"cannot write {output}: valid formats are .png, .pdf, .svg")
+    if args.until is not None and (not args.deaths or args.until < 1):
+        parser.error("--until needs --deaths and must be >= 1")
+    if name not in ("figure1", "evals") and len(args.paths) != 1:
+        parser.error(f"--{name} takes one path")
+
+    try:
+        if name == "figure1":
+            from jax_mario.analysis.plot import figure1
+
+            window = args.window or 500
+            for variant, c in figure1([Path(r) for r in args.paths], output, window).items():
+                print(f"{variant}: {c['runs']} run(s), {c['episodes']} episodes, last {window}: reward "
+                      f"{c['reward'][-1]:.0f}, wins {c['win_percent'][-1]:.1f} % (episodes from the level start; "
+                      f"{c['restarted_left_out']} restarted left out)")
+        elif name == "evals":
+            from jax_mario.analysis.plot import evaluation_curves
+
+            for variant, c in evaluation_curves([Path(r) for r in args.paths], output).items():
+                print(f"{variant}: {c['runs']} run(s) to {c['agent_steps'][-1]:,.0f} agent steps; last point: win "
+                      f"{c['win_percent'][-1]:.0f} %, mean max x_pos {c['mean_max_x'][-1]:.0f}; "
+                      f"{len(c['greedy_clears'])} greedy clear(s)")
+        else:
+            message = _diagnose(name, Path(args.paths[0]), output, args.window, args.until)
+            if message is not None:
+                return fail(message)
+    except CheckpointError as e:
+        return fail(str(e))
+    print(f"wrote {output}")
+    return 0
+
+
+def _diagnose(name: str, path: Path, output: Path, window: int | None, until: int | None = None) -> str | None:
+    """Draw one of plot.py's diagnostics; return an error message, or None."""
+    from jax_mario.analysis import diagnostics
+
+    if name == "trace":
+        if not path.is_file():
+            return f"{path}: no such trace file (write one with bin/evaluate.py --trace)"
+        summary = diagnostics.policy_trace(path, output)
+        print(f"{summary['steps']} steps; share of actions: {summary['action_share']}")
+    elif name == "curves":
+        last = diagnostics.training_curves(path, output, window or 50)
+        print("last moving averages: " + ", ".join(f"{k} {v:.4g}" for k, v in last.items()))
+    else:
+        from jax_mario.analysis.levelmap import cached_level_strip
+
+        config, strip = rundir.read_config(path), None
+        if config.env == "mario":
+            log = (lambda m: print(m, file=sys.stderr))
+            strip = cached_level_strip(config.world, config.stage, path.parent / ".level-cache", log)
+        summary = diagnostics.death_map(path, output, strip, until=until)
+        print(f"{summary['episodes']} episodes from the level start, {summary['flags']} flags "
+              f"({summary['restarted_episodes']} restarted, {summary['restarted_flags']} of them at the flag); "
+              f"most common end x_pos (32-px bins, episodes): {summary['most_common_end_x']}")
+    return None
