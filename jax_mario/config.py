@@ -11,8 +11,9 @@ import dataclasses
 import json
 from dataclasses import dataclass
 
+from jax_mario.actions import ACTION_SETS
 from jax_mario.actors import KINDS as ACTOR_KINDS
-from jax_mario.env import ACTION_SETS, REWARDS, STAGES, WORLDS
+from jax_mario.env import REWARDS, STAGES, WORLDS
 from jax_mario.restarts import KINDS as RESTARTS, WEIGHTS as RESTART_WEIGHTS
 from jax_mario.schedules import SCHEDULES
 from jax_mario.variants import VARIANTS

@@ -23,7 +23,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from jax_mario.env import ACTION_SETS, make_env
+from jax_mario.actions import ACTION_SETS
+from jax_mario.env import make_env
 
 # (buttons, agent steps held): wait, run, walk, run-jumps of three heights, a walking jump. A set
 # without one of these buttons combinations (the paper's has no right+B) searches without that macro.

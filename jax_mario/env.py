@@ -25,20 +25,10 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 from gym_super_mario_bros import SuperMarioBrosEnv
-from gym_super_mario_bros.actions import COMPLEX_MOVEMENT, RIGHT_ONLY, SIMPLE_MOVEMENT
-from nes_py.wrappers import JoypadSpace
 
+from jax_mario.actions import ACTION_SETS, action_bytes
 from jax_mario.preprocessing import FRAME_SIZE, downsample, max_pool, paper_frame_reward  # noqa: F401 (re-exported)
 
-# Section 2.4: Stay Still, Move Right, Jump, Jump Right, High Jump.
-PAPER_ACTIONS = (("NOOP",), ("right",), ("A",), ("right", "A"), ("right", "A", "B"))
-
-ACTION_SETS = {
-    "paper": PAPER_ACTIONS,
-    "right_only": tuple(map(tuple, RIGHT_ONLY)),
-    "simple": tuple(map(tuple, SIMPLE_MOVEMENT)),
-    "complex": tuple(map(tuple, COMPLEX_MOVEMENT)),
-}
 REWARDS = ("paper", "package")
 WORLDS = range(1, 9)
 STAGES = range(1, 5)
@@ -61,19 +51,6 @@ class Snapshot:
     x_max: int
     stall: int
     trackers: tuple
-
-
-def action_bytes(action_set: str) -> tuple[int, ...]:
-    """Controller bytes (NES button bitmaps) of a named action set, in action order."""
-    if action_set not in ACTION_SETS:
-        raise ValueError(
-            f"unknown action set {action_set!r}: valid choices are {', '.join(map(repr, ACTION_SETS))}"
-        )
-    button_map = JoypadSpace._button_map
-    return tuple(
-        int(np.bitwise_or.reduce([button_map[b] for b in buttons]))
-        for buttons in ACTION_SETS[action_set]
-    )
 
 
 def _check_choice(name: str, value, choices) -> None:

@@ -56,7 +56,7 @@ def _stock_stack(world: int, stage: int, frame_skip: int):
     )
     from nes_py.wrappers import JoypadSpace
 
-    from jax_mario.env import ACTION_SETS
+    from jax_mario.actions import ACTION_SETS
 
     env = gym_super_mario_bros.make(f"SuperMarioBros-{world}-{stage}-v0")
     env = JoypadSpace(env, [list(b) for b in ACTION_SETS["paper"]])
