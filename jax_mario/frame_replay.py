@@ -24,7 +24,7 @@ from collections import deque
 import numpy as np
 
 from jax_mario.batch import Batch
-from jax_mario.replay import Ring, _copy_in, check_memory, ring_rows
+from jax_mario.replay import Ring, check_memory, copy_in, ring_rows
 
 INDEX_ARRAYS = ("obs_frame", "next_frame")
 
@@ -100,7 +100,7 @@ class FrameReplayBuffer(Ring):
                stream: int = 0) -> None:
         """One agent step of a stream: store its new frame and the transitions it completes."""
         newest = self._write(np.asarray(next_obs)[-1], self.current[stream])
-        window = self._window(stream)
+        window = self.window(stream)
         for obs_k, a, r, next_k, done, horizon in window.push(self.current[stream], action, reward, newest,
                                                               terminated, truncated):
             i = self._advance()
@@ -135,18 +135,18 @@ class FrameReplayBuffer(Ring):
         n, kept = self.size, min(self.written, self.frames_capacity)
         arrays = {name: getattr(self, name)[:n] for name in (*INDEX_ARRAYS, *(s for s, _ in self.SCALARS))}
         arrays["frames"], arrays["prev"] = self.frames[:kept], self.prev[:kept]
-        streams = [[stream, k, [[int(o), int(a), float(r)] for o, a, r in self._window(stream).items]]
+        streams = [[stream, k, [[int(o), int(a), float(r)] for o, a, r in self.window(stream).items]]
                    for stream, k in self.current.items()]
         return arrays, {**self._ring_meta(), "written": self.written, "streams": streams}
 
     def load_state(self, arrays: dict, meta: dict) -> None:
         self._load_ring(arrays, meta)
         for name in INDEX_ARRAYS:
-            _copy_in(self, name, arrays, meta["size"])
+            copy_in(self, name, arrays, meta["size"])
         kept = min(meta["written"], self.frames_capacity)
-        _copy_in(self, "frames", arrays, kept)
-        _copy_in(self, "prev", arrays, kept)
+        copy_in(self, "frames", arrays, kept)
+        copy_in(self, "prev", arrays, kept)
         self.written, self.current, self.windows = meta["written"], {}, {}
         for stream, k, items in meta["streams"]:
             self.current[stream] = k
-            self._window(stream).items = deque((o, a, r) for o, a, r in items)
+            self.window(stream).items = deque((o, a, r) for o, a, r in items)

@@ -115,7 +115,7 @@ class PrioritizedReplay:
                stream: int = 0) -> None:
         """One agent step of a stream; every transition it stores (an episode's end flushes up to
         n of them from the n-step window) gets the largest priority seen so far."""
-        window = self.buffer._window(stream)
+        window = self.buffer.window(stream)
         held, start = len(window.items), self.buffer.index
         self.buffer.record(action, reward, next_obs, terminated, truncated, stream)
         # The window takes one step and gives back each transition it completes.

@@ -120,7 +120,8 @@ class Ring:
     def __len__(self) -> int:
         return self.size
 
-    def _window(self, stream: int) -> NStepWindow:
+    def window(self, stream: int) -> NStepWindow:
+        """A stream's n-step window, made on first use (prioritized replay reads it to count what a step stores)."""
         if stream not in self.windows:
             self.windows[stream] = NStepWindow(self.n_step, self.gamma)
         return self.windows[stream]
@@ -192,13 +193,13 @@ class Ring:
             raise ValueError("holds a prioritized replay buffer, the config asks for uniform replay")
         n = meta["size"]
         for name, dtype in self.SCALARS:
-            _copy_in(self, name, arrays, n)
+            copy_in(self, name, arrays, n)
         self.size, self.index = n, meta["index"]
         self.rng.bit_generator.state = meta["rng"]
         self.epoch = object()  # every row may differ from what a mark saw
 
 
-def _copy_in(buffer, name: str, arrays: dict, n: int) -> None:
+def copy_in(buffer, name: str, arrays: dict, n: int) -> None:
     """Restore ``buffer.<name>[:n]`` from ``arrays[name]``, checking its shape and dtype."""
     target, array = getattr(buffer, name), arrays[name]
     if array.shape != (n, *target.shape[1:]) or array.dtype != target.dtype:
@@ -241,7 +242,7 @@ class ReplayBuffer(Ring):
     def record(self, action: int, reward: float, next_obs, terminated: bool, truncated: bool,
                stream: int = 0) -> None:
         """One agent step from the stream's current state; stores the transitions it completes."""
-        window = self._window(stream)
+        window = self.window(stream)
         for transition in window.push(self.current[stream], action, reward, next_obs, terminated, truncated):
             self.add(*transition)
         self.current[stream] = next_obs
@@ -257,7 +258,7 @@ class ReplayBuffer(Ring):
         arrays = {name: getattr(self, name)[:n] for name in ("obs", "next_obs", *(s for s, _ in self.SCALARS))}
         streams = []
         for stream, obs in self.current.items():
-            items = list(self._window(stream).items)
+            items = list(self.window(stream).items)
             arrays[f"window_obs_{stream}"] = np.array([o for o, _, _ in items], np.uint8).reshape(-1, *self.obs_shape)
             arrays[f"current_{stream}"] = np.asarray(obs, np.uint8).reshape(self.obs_shape)
             streams.append([stream, [[int(a), float(r)] for _, a, r in items]])
@@ -266,9 +267,9 @@ class ReplayBuffer(Ring):
     def load_state(self, arrays: dict, meta: dict) -> None:
         self._load_ring(arrays, meta)
         for name in ("obs", "next_obs"):
-            _copy_in(self, name, arrays, meta["size"])
+            copy_in(self, name, arrays, meta["size"])
         self.current, self.windows = {}, {}
         for stream, items in meta["streams"]:
             self.current[stream] = arrays[f"current_{stream}"]
-            self._window(stream).items = deque(
+            self.window(stream).items = deque(
                 (o, a, r) for o, (a, r) in zip(arrays[f"window_obs_{stream}"], items))

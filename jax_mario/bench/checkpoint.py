@@ -66,7 +66,7 @@ def bench_checkpoint(buffer_size: int = 1_000_000, replay: str = "frames", new_s
     import jax
     from flax import serialization
 
-    from jax_mario.bench.throughput import _filled_frames
+    from jax_mario.bench.throughput import filled_frames
     from jax_mario.checkpoint import forget
     from jax_mario.frame_replay import frame_transition_bytes
     from jax_mario.learner import create_state
@@ -75,7 +75,7 @@ def bench_checkpoint(buffer_size: int = 1_000_000, replay: str = "frames", new_s
     shape = (4, 84, 84)
     pool = np.random.default_rng(0).integers(0, 256, (64, *shape), dtype=np.uint8)
     progress(f"  filling a {replay} buffer of {buffer_size:,} transitions ...")
-    buf = (_filled_frames if replay == "frames" else _filled_stacks)(buffer_size, pool)
+    buf = (filled_frames if replay == "frames" else _filled_stacks)(buffer_size, pool)
     learner = create_state(jax.random.key(0), 5, "ddqn")  # params, target params, Adam's moments
     learner_bytes = len(serialization.to_bytes(learner))
     per_step = frame_transition_bytes(shape) if replay == "frames" else transition_bytes(shape)

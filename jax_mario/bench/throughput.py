@@ -22,7 +22,7 @@ def _time_per_call(fn, calls: int) -> float:
     return best
 
 
-def _filled_frames(capacity: int, pool: np.ndarray, length: int = 200):
+def filled_frames(capacity: int, pool: np.ndarray, length: int = 200):
     """A full FrameReplayBuffer of ``capacity`` transitions in episodes of ``length`` steps, its arrays
     written as ``record`` would write them but vectorised (a million records take a minute)."""
     from jax_mario.frame_replay import FrameReplayBuffer
@@ -109,7 +109,7 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_
     figures = ("sample_ms", "sample_share", "prioritized_sample_ms", "prioritized_share")
     result.update({f"{key}_frames_big": None for key in figures})
     try:
-        big_buf = _filled_frames(big, pool) if big else None
+        big_buf = filled_frames(big, pool) if big else None
     except MemoryError as e:
         progress(f"  no sampling figures from {big:,} transitions: {e}")
         big_buf = None
