@@ -1,1 +1,1 @@
-"""Experiments over many runs: grids of trials on Ray (bin/sweep.py) and their statistics (bin/compare.py)."""
+"""Experiments over many runs: grids of trials on Ray (bin/sweep.py) and statistics across runs (bin/compare.py)."""
