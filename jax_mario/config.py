@@ -11,14 +11,13 @@ import dataclasses
 import json
 from dataclasses import dataclass
 
+from jax_mario.actions import ACTION_SETS
 from jax_mario.actors import KINDS as ACTOR_KINDS
-from jax_mario.env import ACTION_SETS, REWARDS, STAGES, WORLDS
+from jax_mario.env import REWARDS, STAGES, WORLDS
 from jax_mario.restarts import KINDS as RESTARTS, WEIGHTS as RESTART_WEIGHTS
+from jax_mario.schedules import SCHEDULES
+from jax_mario.variants import VARIANTS
 
-# The learner's variants (jax_mario.learner) and the epsilon schedules (jax_mario.exploration) are
-# named here, where the flags are, so that reading a config loads no JAX.
-VARIANTS = ("dqn", "dqn-target", "ddqn")
-SCHEDULES = ("paper", "linear")
 ENVIRONMENTS = ("mario", "corridor")
 REPLAYS = ("auto", "stacks", "frames")
 LOOPS = ("overlapped", "sequential")
@@ -209,6 +208,13 @@ class Config:
 
     def __str__(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
+
+
+def config_differences(a: Config, b: Config, ignore=()) -> list[str]:
+    """The settings in which two configs differ, but those in ``ignore``: whether a run directory holds
+    the run a command asks for (bench.py learn, a sweep's trial) or another."""
+    x, y = a.to_dict(), b.to_dict()
+    return [k for k in x if k not in ignore and x[k] != y[k]]
 
 
 def _flag(name: str) -> str:

@@ -8,7 +8,7 @@ rest are deduplicated by position and the ``beam`` furthest right are kept. The 
 on the training run's own environment (action set, frame skip, reward), through its save
 states (``MarioEnv.snapshot``), so the path it returns is a list of the run's agent actions
 that replays exactly from the level start. The level strip of the death map
-(jax_mario.levelmap) is drawn along the same search.
+(jax_mario.analysis.levelmap) is drawn along the same search.
 
 A search takes minutes, so :func:`cached_demo` keeps each demonstration as JSON, keyed by
 world, stage, action set, frame skip and reward.
@@ -23,7 +23,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from jax_mario.env import ACTION_SETS, make_env
+from jax_mario.actions import ACTION_SETS
+from jax_mario.env import make_env
 
 # (buttons, agent steps held): wait, run, walk, run-jumps of three heights, a walking jump. A set
 # without one of these buttons combinations (the paper's has no right+B) searches without that macro.

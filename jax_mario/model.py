@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 from pathlib import Path
 
 from jax_mario import rundir
-from jax_mario.bench_runs import trained_so_far
 from jax_mario.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config
 
@@ -47,7 +45,7 @@ def export(run_dir: Path, which: str, out: Path) -> dict:
     rundir.read_config(run_dir)  # a one-line CheckpointError for a run without a readable config
     record = json.loads((run_dir / "config.json").read_text())
     chosen = rundir.read_best(run_dir) if which == "best" else None
-    steps = chosen["agent_steps"] if chosen else trained_so_far(run_dir)[0]
+    steps = chosen["agent_steps"] if chosen else rundir.trained_so_far(run_dir)[0]
     record["model"] = {"run_dir": str(run_dir), "params": which, "agent_steps": steps, "chosen_by": chosen}
     out.parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(source, out)
@@ -57,7 +55,7 @@ def export(run_dir: Path, which: str, out: Path) -> dict:
 
 def export_main(argv: list[str] | None = None) -> int:
     """bin/export.py: a run's params as a shipped agent."""
-    from jax_mario.cli import Parser
+    from jax_mario.cli import Parser, fail
 
     parser = Parser(prog="export.py", description="Copy a run's params to a file of their own, with the config "
                     "they need beside it as JSON (bin/evaluate.py plays it).")
@@ -71,8 +69,7 @@ def export_main(argv: list[str] | None = None) -> int:
     try:
         record = export(Path(args.run_dir), args.params, Path(args.out))
     except CheckpointError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
+        return fail(str(e))
     print(f"{args.out} (and {config_path(Path(args.out))}): {args.params} params of {args.run_dir}, "
           f"{record['model']['agent_steps']} agent steps")
     return 0

@@ -1,10 +1,10 @@
 """Statistics over training runs: `python bin/compare.py DIR... [--group-by FIELD] [--metric M]`.
 
 Each run gets one score, from its training episodes that began at the level start only
-(restarted == 0, see jax_mario.episode_stats), or, for the eval_ metrics, from its evaluation
+(restarted == 0, see jax_mario.analysis.episode_stats), or, for the eval_ metrics, from its evaluation
 after training (evaluate.json, written by ``bin/evaluate.py RUN_DIR --save``), or, for the
 evals_ metrics and first_greedy_clear, from its evaluations during training (evaluations.csv,
-``--eval-every``, see jax_mario.eval_stats); runs are
+``--eval-every``, see jax_mario.analysis.eval_stats); runs are
 grouped by a Config field (or the preset) and each group is summarised as rliable does
 (Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice"): the interquartile
 mean (IQM) with a 95 % percentile bootstrap confidence interval, and the probability of
@@ -20,14 +20,14 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from jax_mario.bench_runs import LearnError, checkpoint_meta
+from jax_mario.analysis.compare_figure import plot_groups, run_curves, shared_settings
+from jax_mario.analysis.episode_stats import by_steps, first_flag, from_start, passed
+from jax_mario.analysis.eval_stats import evals_score
 from jax_mario.chunkstore import CheckpointError
-from jax_mario.cli import Parser, _fail
+from jax_mario.cli import Parser, fail
 from jax_mario.config import Config
-from jax_mario.episode_stats import by_steps, first_flag, from_start, passed
-from jax_mario.compare_figure import plot_groups, run_curves, shared_settings
-from jax_mario.eval_stats import evals_score
-from jax_mario.rundir import read_config, read_episodes, read_evaluation, read_evaluations, read_preset
+from jax_mario.rundir import (checkpoint_meta, read_config, read_episodes, read_evaluation, read_evaluations,
+                              read_preset)
 
 METRICS = ("win_rate", "max_x", "first_flag", "eval_win_rate", "eval_max_x", "evals_win_rate", "evals_max_x",
            "first_greedy_clear")
@@ -275,10 +275,10 @@ def main(argv: list[str] | None = None) -> int:
         try:
             name, episodes = group_name(d, args.group_by), read_episodes(d)
             score = _score(d, episodes, args)
-        except (CheckpointError, LearnError) as e:
-            return _fail(str(e))
+        except CheckpointError as e:
+            return fail(str(e))
         except (ValueError, OSError) as e:
-            return _fail(f"{d}: {e}")
+            return fail(f"{d}: {e}")
         groups.setdefault(name, []).append(score)
         curves.setdefault(name, []).append(run_curves(episodes, args.window))
         if args.every:

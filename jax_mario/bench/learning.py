@@ -1,9 +1,9 @@
 """The learning benchmark: train on 1-1 for one or more seeds, then each trained policy against random.
 
-``python bin/bench.py learn`` (see jax_mario.bench for the CLI). Without ``--preset`` the
+``python bin/bench.py learn`` (see jax_mario.bench.cli for the CLI). Without ``--preset`` the
 settings it changes from the paper's are :data:`LEARN_SETTINGS` (each a train.py flag);
 with one, the preset's (jax_mario.presets). Every seed's run has its own directory and
-is continued or skipped when the command is run again (jax_mario.bench_runs).
+is continued or skipped when the command is run again (jax_mario.bench.runs).
 
 Honest bookkeeping: the first flag and the win rates count only episodes that began at
 the level start; evaluation always plays from the level start (``evaluate`` resets).
@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario import episode_stats, eval_stats, rundir
-from jax_mario.bench_runs import (LearnError, SeedRun, config_differences, plan_run, seed_run_dir,
-                                  trained_so_far)
-from jax_mario.config import Config
+from jax_mario import rundir
+from jax_mario.analysis import episode_stats, eval_stats
+from jax_mario.bench.runs import LearnError, SeedRun, plan_run, seed_run_dir
+from jax_mario.config import Config, config_differences
 from jax_mario.presets import apply_preset
 
 # What bench.py learn changes from the paper's defaults to learn 1-1 within a CPU budget; every
@@ -34,7 +34,7 @@ LEARN_SETTINGS = {
     "target_every": 500,           # updates, = 2,000 agent steps at train_every 4
     "learning_starts": 2000,
     "stall_steps": 100,            # end episodes stuck in front of a pipe after 100 steps
-    "loop": "sequential",          # the order runs A and B in the README were measured with
+    "loop": "sequential",          # the order runs A and B in docs/results.md were measured with
 }
 EPISODES = 10**9  # the budget is agent steps, not episodes
 MAX_SLOTS = 16  # environments a fresh evaluation plays in lockstep
@@ -45,8 +45,8 @@ STICKY_WHICH = 3  # the fresh draws of the sticky evaluation: apart from last (0
 def learn_settings(preset: str | None, total_steps: int, overrides: dict) -> tuple[dict, tuple[str, ...]]:
     """The Config values of every seed's run (but seed and run_dir), and the keys derived from the budget.
 
-    Without a preset: LEARN_SETTINGS and epsilon_steps = 40 % of ``total_steps``, as the
-    README's runs A, B and C; with one, its values. Flags in ``overrides`` win either way.
+    Without a preset: LEARN_SETTINGS and epsilon_steps = 40 % of ``total_steps``, as
+    the runs A, B and C of docs/results.md; with one, its values. Flags in ``overrides`` win either way.
     """
     if preset is None:
         base = {**LEARN_SETTINGS, "epsilon_steps": max(1, int(0.4 * total_steps))}
@@ -87,7 +87,10 @@ def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: b
         raise LearnError(str(e)) from None
     if trainer.run() != 0:
         raise LearnError(f"training seed {run.seed} failed (see above): {run.run_dir}")
-    return trained_so_far(run.run_dir)[0] >= total  # short of it: a signal stopped the run, with a checkpoint
+    try:  # short of the budget: a signal stopped the run, with a checkpoint
+        return rundir.trained_so_far(run.run_dir)[0] >= total
+    except CheckpointError as e:
+        raise LearnError(str(e)) from None
 
 
 def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | None = None,
@@ -114,6 +117,7 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
             chosen = read_best(run.run_dir)
             best = load(run.run_dir / BEST) if chosen is not None else None
             evals = rundir.read_evaluations(run.run_dir) if config.eval_every is not None else None
+            steps, seconds = rundir.trained_so_far(run.run_dir)
         except CheckpointError as e:
             raise LearnError(str(e)) from None
         figures = {}
@@ -144,7 +148,6 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
         rundir.save_evaluation(run.run_dir, rundir.with_settings(result, config, config.seed, str(run.run_dir),
                                                                  recorded))
     from_start, restarted = episode_stats.flag_counts(log)
-    steps, seconds = trained_so_far(run.run_dir)
     res = {
         "seed": run.seed, "run_dir": str(run.run_dir), "status": run.status,
         "agent_steps": steps, "train_episodes": len(log["episode"]), "train_seconds": seconds,
