@@ -1,5 +1,5 @@
-"""Command-line entry points behind the thin scripts in bin/: train.py and evaluate.py here, and the
-parser and error line every command shares; the others live with their layer (export: jax_mario.model,
+"""Command-line entry points behind the thin scripts in bin/: train.py, evaluate.py and perturb.py here,
+and the parser and error line every command shares; the others live with their layer (export: jax_mario.model,
 plot.py: jax_mario.analysis.cli, bench.py: jax_mario.bench.cli, compare.py and sweep.py:
 jax_mario.experiments), so that the core imports none of the layers above it.
 
@@ -96,14 +96,35 @@ def train_main(argv: list[str] | None = None) -> int:
     return trainer.run()
 
 
-def evaluate_main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="evaluate.py", description="Play saved params, or the random policy, on Super Mario "
-                    "Bros; print the win rate, max x_pos and reward; optionally record the episodes.")
+def params_source(source: Path, which: str = "last") -> tuple[Config, Path, bool | None]:
+    """The config, params file and head of a run directory (its ``which`` params: last or best) or
+    of a params file: a shipped agent keeps its config beside it (jax_mario.model), a bare file plays
+    the defaults and says its head itself (None). FileNotFoundError names a missing best.msgpack."""
+    from jax_mario.model import read_model_config
+
+    if source.is_dir():
+        config, params_path = rundir.read_config(source), source / rundir.PARAMS_FILES[which]
+        if not params_path.exists() and which == "best":
+            raise FileNotFoundError(f"{params_path}: no such file (the run was trained without --eval-every, or "
+                                    "has not reached its first evaluation)")
+        return config, params_path, config.dueling
+    shipped = read_model_config(source)
+    return (Config(), source, None) if shipped is None else (shipped, source, shipped.dueling)
+
+
+def add_source_flags(parser: Parser) -> None:
+    """The PARAMS_OR_RUN_DIR argument and --params, as evaluate.py and perturb.py take them."""
     parser.add_argument("source", nargs="?", metavar="PARAMS_OR_RUN_DIR",
                         help="a params.msgpack, or a run directory (its config sets the environment)")
     parser.add_argument("--params", choices=("last", "best"), default="last", help="with RUN_DIR: its last params "
                         "(params.msgpack), or those of its best evaluation during training (best.msgpack, "
                         "--eval-every) (default last)")
+
+
+def evaluate_main(argv: list[str] | None = None) -> int:
+    parser = Parser(prog="evaluate.py", description="Play saved params, or the random policy, on Super Mario "
+                    "Bros; print the win rate, max x_pos and reward; optionally record the episodes.")
+    add_source_flags(parser)
     parser.add_argument("--episodes", type=int, default=10, help="episodes to play (default 10)")
     parser.add_argument("--epsilon", type=float, default=0.0, help="exploration while playing (default 0)")
     parser.add_argument("--random", action="store_true", help="play the uniformly random policy instead")
@@ -147,25 +168,12 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     from jax_mario.checkpoint import load_params
     from jax_mario.evaluate import Recorder, evaluate, write_trace
-    from jax_mario.model import read_model_config
     from jax_mario.window import NoDisplay, Sinks, Window, check_display
     from jax_mario.components import make_environment
 
     try:
-        # A run's params must be of its config's head; a bare params file says which head it is.
-        config, params_path, dueling = Config(), None, None
-        if args.source is not None:
-            source = Path(args.source)
-            if source.is_dir():
-                config, params_path = rundir.read_config(source), source / rundir.PARAMS_FILES[args.params]
-                dueling = config.dueling
-                if not params_path.exists() and args.params == "best":
-                    return fail(f"{params_path}: no such file (the run was trained without --eval-every, or has "
-                                 "not reached its first evaluation)")
-            else:  # a shipped agent keeps its config beside it (jax_mario.model); a bare file plays the defaults
-                params_path, shipped = source, read_model_config(source)
-                if shipped is not None:
-                    config, dueling = shipped, shipped.dueling
+        config, params_path, dueling = (Config(), None, None) if args.source is None \
+            else params_source(Path(args.source), args.params)
         changes = {k: getattr(args, k) for k in ("world", "stage", "actions", "stall_steps")
                    if getattr(args, k) is not None}
         config = config.replace(**changes)
@@ -175,7 +183,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         params = None if args.random else load_params(params_path, int(env.action_space.n), dueling)
     except ValueError as e:
         parser.error(str(e))
-    except (CheckpointError, NoDisplay) as e:
+    except (CheckpointError, NoDisplay, FileNotFoundError) as e:
         return fail(str(e))
 
     sinks = ([Recorder(args.record)] if args.record else []) + ([Window(f"jax-mario: {args.source or 'random'}",
@@ -205,4 +213,61 @@ def evaluate_main(argv: list[str] | None = None) -> int:
             print(f"recorded to {args.record}")
         if not args.random and args.epsilon == 0 and args.episodes > 1:
             print("note: at epsilon 0 the deterministic emulator replays the same episode each time")
+    return 0
+
+
+def perturb_main(argv: list[str] | None = None) -> int:
+    parser = Parser(prog="perturb.py", description="One wrong action at each step of the greedy episode: which "
+                    "lose it, and how soon; and the epsilon win rate they predict (jax_mario.perturbation).")
+    add_source_flags(parser)
+    parser.add_argument("--every", type=int, default=1, help="branch at every K-th step of the path (default 1)")
+    parser.add_argument("--horizon", type=int, help="cut a branch N steps after its wrong action (default: play "
+                        "it to its end, which the predicted win rate needs)")
+    parser.add_argument("--epsilon", type=float, default=0.02, help="the epsilon whose win rate is predicted "
+                        "(default 0.02, the paper's)")
+    parser.add_argument("--slots", type=int, default=16, help="branches played in lockstep (default 16)")
+    parser.add_argument("--csv", metavar="FILE.csv", help="write one row per branch")
+    parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    args = parser.parse_args(argv)
+    if args.source is None:
+        parser.error("give PARAMS_OR_RUN_DIR")
+    for name, low in (("every", 1), ("horizon", 1), ("slots", 1)):
+        if getattr(args, name) is not None and getattr(args, name) < low:
+            parser.error(f"invalid --{name} {getattr(args, name)}: must be >= {low}")
+    if not 0 <= args.epsilon <= 1:
+        parser.error(f"invalid --epsilon {args.epsilon}: must be in [0, 1]")
+
+    import json
+
+    from jax_mario.checkpoint import load_params
+    from jax_mario.evaluation import Players
+    from jax_mario.perturbation import probe, summarize, write_rows
+
+    try:
+        config, params_path, dueling = params_source(Path(args.source), args.params)
+        players = Players(config, args.slots)
+        names = players.envs[0].get_action_meanings()
+        params = load_params(params_path, players.num_actions, dueling)
+    except ValueError as e:
+        parser.error(str(e))
+    except (CheckpointError, FileNotFoundError) as e:
+        return fail(str(e))
+    try:
+        greedy, rows = probe(players, params, args.every, args.horizon,
+                             progress=lambda m: print(m, file=sys.stderr))
+    finally:
+        players.close()
+    if args.csv:
+        write_rows(Path(args.csv), rows)
+    result = summarize(greedy, rows, players.num_actions, args.every, args.epsilon, args.horizon)
+    if args.json:
+        print(json.dumps({**result, "source": args.source, "params": args.params}))
+        return 0
+    print(f"{params_path}: greedy episode {'flag' if greedy['flag_get'] else 'no flag'} at max x_pos "
+          f"{greedy['max_x_pos']} in {greedy['length']} steps; {result['branches']} branches (every {args.every}"
+          f" step(s)): {100 * result['lost']:.1f} % of wrong actions lost the episode, "
+          f"{100 * result['lost_within_quick']:.1f} % within {result['quick']} steps")
+    print("  lost by action: " + ", ".join(f"{names[a]} {100 * v:.0f} %" for a, v in result["lost_by_action"].items()))
+    if "predicted_win_rate" in result:
+        print(f"  predicted win rate at epsilon {args.epsilon}: {100 * result['predicted_win_rate']:.1f} %")
     return 0

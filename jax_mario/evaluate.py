@@ -139,9 +139,10 @@ def episode_rngs(key: tuple[int, ...], episodes: int) -> list[np.random.Generato
 
 
 @dataclass
-class _Start:
+class Start:
     """How an episode begins: from the level start, or, having followed the greedy leader to its
-    step ``length``, from the leader's save state there with its own first action already drawn."""
+    step ``length``, from the leader's save state there with its own first action already drawn.
+    With ``until``, the episode is cut when its length reaches it (a probe's horizon)."""
 
     j: int
     snapshot: object = None
@@ -149,6 +150,7 @@ class _Start:
     max_x: int = 0
     length: int = 0
     action: int | None = None
+    until: int | None = None
 
 
 def _bucket(k: int, slots: int) -> int:
@@ -156,7 +158,7 @@ def _bucket(k: int, slots: int) -> int:
     return min(slots, 1 << (k - 1).bit_length())
 
 
-def play(envs, q_fn, params, epsilons, rngs, pool=None) -> list[dict]:
+def play(envs, q_fn, params, epsilons, rngs, pool=None, starts: list[Start] | None = None) -> list[dict]:
     """Play one episode per entry of ``epsilons`` from the level start, on ``envs`` in lockstep.
 
     Episode j explores with probability ``epsilons[j]`` at each step, its draws from ``rngs[j]``
@@ -171,7 +173,9 @@ def play(envs, q_fn, params, epsilons, rngs, pool=None) -> list[dict]:
     begin from its save state where they part (``env.snapshot()``; a copy of its row if they never
     do). At epsilon 0.02 that spares about 60 agent steps an episode. Under sticky actions
     every episode plays from the level start, the environment's draws seeded by the episode's
-    own. Returns per episode, in order: reward, max_x_pos, flag_get and length, as :func:`evaluate`.
+    own. Given ``starts``, episode j begins as ``starts[j]`` says instead, and none leads (the
+    perturbation probe's branches); a row cut at its ``until`` says ``cut``. Returns per episode, in
+    order: reward, max_x_pos, flag_get and length, as :func:`evaluate`.
     """
     n, slots = int(envs[0].action_space.n), len(envs)
     rows: list[dict | None] = [None] * len(epsilons)
@@ -179,17 +183,18 @@ def play(envs, q_fn, params, epsilons, rngs, pool=None) -> list[dict]:
     playing: list[dict | None] = [None] * slots  # each environment's episode, if any
     # Sticky actions (MarioEnv.sticky) make the emulator stochastic: nobody follows a leader there.
     deterministic = not getattr(envs[0], "sticky", 0)
-    leader = next((j for j, e in enumerate(epsilons) if e == 0), None) if params is not None and deterministic \
-        else None
-    pending = deque(_Start(j) for j in range(len(epsilons)) if leader is None or j == leader)
+    leader = next((j for j, e in enumerate(epsilons) if e == 0), None) \
+        if params is not None and deterministic and starts is None else None
+    pending = deque(starts if starts is not None else
+                    (Start(j) for j in range(len(epsilons)) if leader is None or j == leader))
     followers = [j for j in range(len(epsilons)) if leader is not None and j != leader]
 
-    def begin(i: int, start: _Start) -> None:
+    def begin(i: int, start: Start) -> None:
         # With sticky actions the episode's own draws seed the environment's: independent of who plays it.
         seed = None if deterministic else int(rngs[start.j].integers(2**32))
         obs[i], info = envs[i].reset(seed=seed) if start.snapshot is None else envs[i].restore(start.snapshot)
         playing[i] = {"j": start.j, "reward": start.reward, "max_x": max(start.max_x, int(info["x_pos"])),
-                      "length": start.length, "action": start.action}
+                      "length": start.length, "action": start.action, "until": start.until}
 
     def draw(j: int, greedy: int | None) -> int:
         explore = rngs[j].random() < epsilons[j]
@@ -215,7 +220,7 @@ def play(envs, q_fn, params, epsilons, rngs, pool=None) -> list[dict]:
                 action = draw(j, greedy[lead])
                 if action != greedy[lead]:  # it parts from the leader here, with this action
                     snapshot = snapshot or envs[lead].snapshot()
-                    pending.append(_Start(j, snapshot, e["reward"], e["max_x"], e["length"], action))
+                    pending.append(Start(j, snapshot, e["reward"], e["max_x"], e["length"], action))
                     followers.remove(j)
         actions = []
         for i in active:
@@ -228,9 +233,10 @@ def play(envs, q_fn, params, epsilons, rngs, pool=None) -> list[dict]:
             obs[i] = o
             e["reward"] += float(r)
             e["max_x"], e["length"] = max(e["max_x"], int(info["x_pos"])), e["length"] + 1
-            if terminated or truncated:
+            cut = e["until"] is not None and e["length"] >= e["until"] and not (terminated or truncated)
+            if terminated or truncated or cut:
                 rows[e["j"]] = {"reward": e["reward"], "max_x_pos": e["max_x"], "flag_get": bool(info["flag_get"]),
-                                "length": e["length"]}
+                                "length": e["length"], **({"cut": cut} if e["until"] is not None else {})}
                 playing[i] = None
                 if e["j"] == leader:  # who never parted played the leader's episode
                     for j in followers:
