@@ -17,7 +17,12 @@ The rule, with tau the start (agent steps into the demonstration):
 - once the last ``window`` episodes started from the current tau reached the flag at a rate of
   at least ``rate``, tau moves back by ``stride`` steps (not below 0) and the count begins anew;
   episodes started from an earlier tau do not count for the new one;
-- at tau 0 every episode starts at the level start.
+- at tau 0 every episode starts at the level start;
+- with ``spread`` > 0, that share of the starts from the demonstration are drawn uniformly from
+  [tau, end) instead (Salimans & Chen's released code draws 20 % so, ``frac_sample``): the path
+  already learned stays in practice from every point of it, each time with the exploration's
+  own perturbations, where the starts at tau alone only revisit it by following it. These
+  starts never count for tau's move.
 
 Host-side: no JAX. Its position, counts and draws are JSON in every checkpoint.
 """
@@ -50,14 +55,14 @@ class BackwardRestarts(NoRestarts):
     """The curriculum's position, the outcomes at it and each environment's start (see the module doc)."""
 
     def __init__(self, demo_actions: list, num_envs: int, prob: float, seed: int, first: int = 10,
-                 stride: int = 10, rate: float = 0.5, window: int = 10):
+                 stride: int = 10, rate: float = 0.5, window: int = 10, spread: float = 0.0):
         if not demo_actions:
             raise ValueError("the backward curriculum needs a demonstration with at least one action")
-        if not 0 <= prob <= 1 or not 0 < rate <= 1 or min(first, stride, window) < 1:
-            raise ValueError(f"invalid backward curriculum: prob {prob} and rate {rate} in [0, 1] (rate > 0), "
-                             f"first {first}, stride {stride} and window {window} >= 1")
+        if not 0 <= prob <= 1 or not 0 < rate <= 1 or not 0 <= spread <= 1 or min(first, stride, window) < 1:
+            raise ValueError(f"invalid backward curriculum: prob {prob}, rate {rate} and spread {spread} in [0, 1] "
+                             f"(rate > 0), first {first}, stride {stride} and window {window} >= 1")
         self.demo = [int(a) for a in demo_actions]
-        self.prob, self.stride, self.rate, self.window = prob, stride, rate, window
+        self.prob, self.stride, self.rate, self.window, self.spread = prob, stride, rate, window, spread
         self.tau = max(0, len(self.demo) - first)
         self.outcomes: list[int] = []  # flags of the ended episodes started from the current tau
         self.moves: list[int] = []  # every tau the start moved to, in order
@@ -82,7 +87,10 @@ class BackwardRestarts(NoRestarts):
             s.tau = None
             return None
         s.tau = self.tau
-        return actors.restore(i, ("demo", self.tau), self.demo[:self.tau])
+        # The second draw only with a spread, so that runs without one keep their stream of draws.
+        if self.spread and self.rng.random() < self.spread:
+            s.tau = int(self.rng.integers(self.tau, len(self.demo)))
+        return actors.restore(i, ("demo", s.tau), self.demo[:s.tau])
 
     def path(self, i: int) -> list:
         tau = self.starts[i].tau

@@ -84,6 +84,7 @@ def make_starts(config: Config, demo: Demo | None = None):
         from jax_mario.backward import BackwardRestarts
 
         return BackwardRestarts(demo.actions, config.num_envs, config.restart_prob, config.seed, config.backward_first,
-                                config.backward_stride, config.backward_rate, config.backward_window)
+                                config.backward_stride, config.backward_rate, config.backward_window,
+                                config.backward_spread)
     return make_restarts(config.restarts, config.num_envs, config.restart_prob, config.restart_cell,
                          config.restart_every, config.seed, config.restart_weights, config.restart_reach)

@@ -119,6 +119,8 @@ class Config:
     backward_stride: int = _opt(10, "backward restarts: agent steps the start moves back by")
     backward_rate: float = _opt(0.5, "backward restarts: the flag rate from the current start that moves it back")
     backward_window: int = _opt(10, "backward restarts: episodes from the current start that rate is taken over")
+    backward_spread: float = _opt(0.0, "backward restarts: the share of the demonstration's starts drawn uniformly "
+                                  "from the current start to its end (Salimans & Chen's code: 0.2)")
     # -- acting ------------------------------------------------------------------------------------
     num_envs: int = _opt(1, "environments stepped in parallel, each agent step of each one counted (the paper: 1)")
     actors: str = _opt("threads", "how several environments run: threads (nes-py releases the GIL) or one "
@@ -171,6 +173,7 @@ class Config:
         _require("demo_margin_weight", self.demo_margin_weight >= 0, "must be >= 0")
         _require("demo_pretrain", self.demo_pretrain >= 0, "must be >= 0")
         _require("backward_rate", 0 < self.backward_rate <= 1, "must be in (0, 1]")
+        _require("backward_spread", 0 <= self.backward_spread <= 1, "must be in [0, 1]")
         _require("restarts", self.restarts != "backward" or self.demo != "none",
                  "backward starts from a demonstration: give --demo search too")
 

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from jax_mario.backward import BackwardRestarts, moved_back
@@ -82,16 +83,46 @@ def test_its_state_round_trips_through_json_and_continues_the_same():
             out.append((c.tau, c.path(0)[-1:] if c.path(0) else None))
         return out
 
-    a = BackwardRestarts(DEMO, 2, prob=0.7, seed=1, stride=5, window=4, rate=0.5)
+    a = BackwardRestarts(DEMO, 2, prob=0.7, seed=1, stride=5, window=4, rate=0.5, spread=0.3)
     play(a, Restores(), 30)
-    b = BackwardRestarts(DEMO, 2, prob=0.7, seed=1, stride=5, window=4, rate=0.5)
+    b = BackwardRestarts(DEMO, 2, prob=0.7, seed=1, stride=5, window=4, rate=0.5, spread=0.3)
     b.load_state(json.loads(json.dumps(a.state())))
     assert play(a, Restores(), 40) == play(b, Restores(), 40)
     with pytest.raises(ValueError, match="demonstration has 50 actions"):
         BackwardRestarts(DEMO[:20], 2, 0.7, 1).load_state(a.state())
 
 
-@pytest.mark.parametrize("kwargs", [{"prob": 1.5}, {"rate": 0.0}, {"stride": 0}, {"window": 0}, {"first": 0}])
+def test_a_spread_draws_starts_from_tau_to_the_end_and_only_starts_at_tau_count():
+    actors = Restores()
+    c = BackwardRestarts(DEMO, 1, prob=1.0, seed=2, first=20, stride=10, rate=1.0, window=2, spread=1.0)
+    assert c.tau == 30
+    taus = []
+    for _ in range(400):
+        c.start(actors, 0)
+        taus.append(c.starts[0].tau)
+        assert actors.calls[-1] == (0, ("demo", taus[-1]), DEMO[:taus[-1]]) and c.path(0) == DEMO[:taus[-1]]
+        if taus[-1] != 30:  # a win from anywhere but tau leaves tau's count alone
+            end(c, actors, 0, 1)
+            assert c.outcomes == []
+    assert set(taus) == set(range(30, 50))  # [tau, end): 20 points, each about 20 times
+    assert 0.03 < taus.count(30) / 400 < 0.08
+    # Half the starts spread: tau about 0.5 + 0.5 / 20 of the time, and the seed fixes the draws.
+    def draws(seed):
+        h = BackwardRestarts(DEMO, 1, prob=1.0, seed=seed, first=20, spread=0.5)
+        return [(h.start(Restores(), 0), h.starts[0].tau)[1] for _ in range(400)]
+
+    assert draws(5) == draws(5) != draws(6)
+    assert 0.45 < draws(5).count(30) / 400 < 0.62 and max(draws(5)) == 49
+    # No spread: not one extra draw, so runs without one keep their starts.
+    plain = BackwardRestarts(DEMO, 1, prob=0.5, seed=7)
+    reference = np.random.default_rng([7, 0xBAC])
+    for _ in range(50):
+        assert (plain.start(Restores(), 0) is not None) == (reference.random() < 0.5)
+    assert plain.rng.bit_generator.state == reference.bit_generator.state
+
+
+@pytest.mark.parametrize("kwargs", [{"prob": 1.5}, {"rate": 0.0}, {"stride": 0}, {"window": 0}, {"first": 0},
+                                    {"spread": -0.1}, {"spread": 1.1}])
 def test_bad_settings_are_refused(kwargs):
     settings = {"prob": 0.5, **kwargs}
     with pytest.raises(ValueError, match="invalid backward curriculum"):

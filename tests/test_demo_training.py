@@ -42,6 +42,7 @@ def test_a_resumed_demo_run_equals_one_that_never_stopped(tmp_path):
     (["--demo", "search", "--demo-pretrain", "-1"], "--demo-pretrain: must be >= 0"),
     (["--demo", "search", "--backward-rate", "0"], "--backward-rate: must be in (0, 1]"),
     (["--demo", "search", "--backward-stride", "0"], "--backward-stride: must be >= 1"),
+    (["--demo", "search", "--backward-spread", "1.5"], "--backward-spread: must be in [0, 1]"),
 ])
 def test_bad_demo_flags_exit_2_naming_the_valid_choices(argv, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
