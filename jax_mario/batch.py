@@ -30,3 +30,10 @@ class Batch(NamedTuple):
     horizon: np.ndarray
     weight: np.ndarray | None = None
     demo: np.ndarray | None = None
+
+
+def stack(batches: list[Batch]) -> Batch:
+    """K batches as one, each field on a new leading axis of K: the input of the learner's K updates
+    in one jitted call (``update_many``). Uniform batches carry no importance weights: a None field
+    stays None."""
+    return Batch(*(None if x[0] is None else np.stack(x) for x in zip(*batches)))

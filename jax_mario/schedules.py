@@ -34,3 +34,8 @@ def make_schedule(
     if name == "linear":
         return functools.partial(linear_epsilon, start=start, end=end, steps=steps)
     raise ValueError(f"unknown epsilon schedule {name!r}: valid choices are {', '.join(map(repr, SCHEDULES))}")
+
+
+def epsilon_at(name: str, schedule: Callable[[int], float], updates: int, steps: int) -> float:
+    """Epsilon now: the paper's schedule counts learning updates, the linear one agent steps."""
+    return schedule(updates if name == "paper" else steps)

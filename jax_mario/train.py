@@ -36,17 +36,12 @@ from jax_mario.config import Config
 from jax_mario.evaluation import make_evaluation
 from jax_mario.devices import acting_device, reserve_acting_device  # noqa: F401 (bin/ and tests import it here)
 from jax_mario.exploration import make_stepped_policy
-from jax_mario.batch import Batch
+from jax_mario.batch import stack
 from jax_mario.learner import create_state, pretrain, update, update_many
 from jax_mario.progress import METRICS, Episode, Progress, all_finite, episode_row, metric_rows
 from jax_mario.progressbar import ProgressBar
-from jax_mario.schedules import make_schedule
+from jax_mario.schedules import epsilon_at, make_schedule
 from jax_mario.sticky import sticky
-
-
-def epsilon_at(config: Config, schedule, p: Progress) -> float:
-    """The paper's schedule counts learning updates; the linear one counts agent steps."""
-    return schedule(p.updates if config.epsilon_schedule == "paper" else p.steps)
 
 
 class Trainer:
@@ -164,7 +159,7 @@ class Trainer:
     def step(self) -> None:
         """One agent step of every environment, and the updates that fall due."""
         c, p = self.config, self.p
-        epsilon = epsilon_at(c, self.schedule, p)
+        epsilon = epsilon_at(c.epsilon_schedule, self.schedule, p.updates, p.steps)
         actions = np.asarray(self.act(self.acting, self.obs, epsilon, self.act_key, p.steps))
         # The replay keeps the chosen action, the episode the executed one (what a resume replays).
         executed = sticky(actions, [e.actions[-1] if e.actions else None for e in p.envs], c.train_sticky,
@@ -212,10 +207,7 @@ class Trainer:
             if k == 1:
                 self.learner, m = update(self.learner, self.replay.sample(c.batch_size))
             else:
-                batches = [self.replay.sample(c.batch_size) for _ in range(k)]
-                # Uniform batches carry no importance weights: a None field stays None.
-                stacked = (None if x[0] is None else np.stack(x) for x in zip(*batches))
-                self.learner, m = update_many(self.learner, Batch(*stacked))
+                self.learner, m = update_many(self.learner, stack([self.replay.sample(c.batch_size) for _ in range(k)]))
             # Each sample's |TD error|: prioritized replay writes them before its next draw, uniform ignores them.
             self.replay.update_priorities(m["abs_td"])
             p.updates += k
@@ -291,7 +283,7 @@ class Trainer:
                 if p.steps // c.checkpoint_every > before // c.checkpoint_every:
                     self.save()
                     saved = p.steps
-                bar.update(p, epsilon_at(c, self.schedule, p), self.evaluation.last)
+                bar.update(p, epsilon_at(c.epsilon_schedule, self.schedule, p.updates, p.steps), self.evaluation.last)
             if not self._nonfinite and saved != p.steps:  # not twice when the interval divides the budget
                 self.save()
             if self._nonfinite:

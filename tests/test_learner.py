@@ -221,3 +221,18 @@ def test_update_many_equals_sequential_updates():
     np.testing.assert_allclose(m_scan["loss"], losses, rtol=1e-5)
     for x, y in zip(jax.tree.leaves(s_seq), jax.tree.leaves(s_scan)):
         np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-6)  # target copy at update 2 included
+
+
+def test_stack_puts_k_batches_on_a_leading_axis_and_keeps_none_fields():
+    from jax_mario.batch import stack
+
+    def host(seed, weight):
+        b = fixed_batch(seed=seed, B=2)._asdict()
+        return Batch(**{k: np.asarray(v) for k, v in b.items() if v is not None}, weight=weight)
+
+    plain = stack([host(0, None), host(1, None), host(2, None)])
+    assert plain.weight is None and plain.demo is None and plain.obs.shape == (3, 2, 4, 84, 84)
+    np.testing.assert_array_equal(plain.action[1], host(1, None).action)
+    np.testing.assert_array_equal(plain.reward[:, 0], [host(s, None).reward[0] for s in range(3)])
+    weighted = stack([host(0, np.array([0.5, 1.0], np.float32)), host(1, np.array([0.25, 2.0], np.float32))])
+    np.testing.assert_array_equal(weighted.weight, [[0.5, 1.0], [0.25, 2.0]])

@@ -66,7 +66,7 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_
     import jax
 
     from jax_mario.frame_replay import FrameReplayBuffer
-    from jax_mario.batch import Batch
+    from jax_mario.batch import stack
     from jax_mario.learner import create_state, update, update_many
     from jax_mario.priority import PrioritizedReplay
     from jax_mario.replay import ReplayBuffer
@@ -119,8 +119,7 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_
         values = (1e3 * uniform_s, uniform_s / update_s, 1e3 * prioritized_s, prioritized_s / update_s)
         result.update({f"{key}_frames_big": value for key, value in zip(figures, values)})
         del big_buf  # 7.5 GB for a million
-    stacked = Batch(*(None if x[0] is None else np.stack(x)  # uniform: no importance weights
-                      for x in zip(*[buffers["stacks"].sample(32) for _ in range(k)])))
+    stacked = stack([buffers["stacks"].sample(32) for _ in range(k)])
     singles = [buffers["stacks"].sample(32) for _ in range(k)]
 
     def many():
