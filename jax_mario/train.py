@@ -44,6 +44,13 @@ from jax_mario.schedules import epsilon_at, make_schedule
 from jax_mario.sticky import sticky
 
 
+def make_learner(config: Config, key, num_actions: int):
+    """A fresh learner state with a config's settings (the margin loss only with a demonstration)."""
+    return create_state(key, num_actions, config.variant, config.lr, config.gamma, config.target_every,
+                        config.huber_delta, dueling=config.dueling, margin=config.demo_margin,
+                        margin_weight=config.demo_margin_weight if config.demo != "none" else 0.0)
+
+
 class Trainer:
     """Owns a run's pieces; :meth:`run` trains until a budget is spent or a signal arrives."""
 
@@ -56,10 +63,7 @@ class Trainer:
         probe.close()
         key = jax.random.key(config.seed)
         init_key, act_key = jax.random.split(key)
-        self.learner = create_state(init_key, num_actions, config.variant, config.lr,
-                                    config.gamma, config.target_every, config.huber_delta,
-                                    dueling=config.dueling, margin=config.demo_margin,
-                                    margin_weight=config.demo_margin_weight if config.demo != "none" else 0.0)
+        self.learner = make_learner(config, init_key, num_actions)
         self.act_device = acting_device(config.loop)
         self.act_key = jax.device_put(act_key, self.act_device)
         self.acting = jax.device_put(self.learner.params, self.act_device)  # what the actors act on

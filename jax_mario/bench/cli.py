@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 from jax_mario.bench import throughput
 from jax_mario.bench.env import bench_env, print_env
@@ -95,10 +96,24 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
     return 0
 
 
+def _demo_share(args: dict, parser, as_json: bool) -> int:
+    from jax_mario.bench import demo_share
+    from jax_mario.chunkstore import CheckpointError
+
+    if not args["bonus"] >= 0:
+        parser.error(f"invalid --bonus {args['bonus']}: must be >= 0")
+    try:
+        res = demo_share.measure(Path(args["run_dir"]), args["bonus"])
+    except (ValueError, CheckpointError) as e:
+        return fail(str(e))
+    print(json.dumps(res)) if as_json else demo_share.print_demo_share(res)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="bench.py", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="which", required=True,
-                                metavar="{env,actors,learner,train,all,learn,checkpoint}")
+                                metavar="{env,actors,learner,train,all,learn,checkpoint,demo-share}")
     p_env = sub.add_parser("env", help="emulator pipeline frames/s against the raw emulator")
     p_env.add_argument("--steps", type=int, default=1500, help="agent steps per round (default 1500)")
     p_env.add_argument("--rounds", type=int, default=3, help="alternating rounds (default 3)")
@@ -127,6 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     p_ckpt.add_argument("--new-steps", type=int, default=25_000, help="agent steps between the two (default 25,000)")
     p_ckpt.add_argument("--dir", help="where to write them (default: a temporary directory)")
     p_ckpt.add_argument("--json", action="store_true", help="print one JSON object")
+    p_share = sub.add_parser("demo-share", help="the share of every batch DQfD's priority bonus would give a run's "
+                             "demonstration at its checkpoint, against the fixed --demo-share it trained with")
+    p_share.add_argument("run_dir", metavar="RUN_DIR", help="a run trained with --demo and --priority")
+    p_share.add_argument("--bonus", type=float, default=1.0, help="DQfD's eps_d (default 1.0)")
+    p_share.add_argument("--json", action="store_true", help="print one JSON object")
     args = vars(parser.parse_args(argv))
     which, as_json = args.pop("which"), args.pop("json")
     log = (lambda msg: print(msg, file=sys.stderr)) if as_json else print
@@ -146,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if which == "learn":
         return _learn(args, parser, log, as_json)
+    if which == "demo-share":
+        return _demo_share(args, parser, as_json)
     if which == "checkpoint":
         if args["buffer_size"] < 1 or args["new_steps"] < 1:
             parser.error("--buffer-size and --new-steps must be >= 1")
