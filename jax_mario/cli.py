@@ -97,16 +97,18 @@ def train_main(argv: list[str] | None = None) -> int:
 
 
 def params_source(source: Path, which: str = "last") -> tuple[Config, Path, bool | None]:
-    """The config, params file and head of a run directory (its ``which`` params: last or best) or
-    of a params file: a shipped agent keeps its config beside it (jax_mario.model), a bare file plays
-    the defaults and says its head itself (None). FileNotFoundError names a missing best.msgpack."""
+    """The config, params file and head of a run directory (its ``which`` params: last, best or clear)
+    or of a params file: a shipped agent keeps its config beside it (jax_mario.model), a bare file
+    plays the defaults and says its head itself (None). FileNotFoundError names a missing best.msgpack
+    or clear.msgpack."""
     from jax_mario.model import read_model_config
 
     if source.is_dir():
         config, params_path = rundir.read_config(source), source / rundir.PARAMS_FILES[which]
-        if not params_path.exists() and which == "best":
-            raise FileNotFoundError(f"{params_path}: no such file (the run was trained without --eval-every, or "
-                                    "has not reached its first evaluation)")
+        if not params_path.exists() and which != "last":
+            why = {"best": "the run was trained without --eval-every, or has not reached its first evaluation",
+                   "clear": "no evaluation's greedy episode has reached the flag, or the run has no --eval-every"}
+            raise FileNotFoundError(f"{params_path}: no such file ({why[which]})")
         return config, params_path, config.dueling
     shipped = read_model_config(source)
     return (Config(), source, None) if shipped is None else (shipped, source, shipped.dueling)
@@ -116,9 +118,10 @@ def add_source_flags(parser: Parser) -> None:
     """The PARAMS_OR_RUN_DIR argument and --params, as evaluate.py and perturb.py take them."""
     parser.add_argument("source", nargs="?", metavar="PARAMS_OR_RUN_DIR",
                         help="a params.msgpack, or a run directory (its config sets the environment)")
-    parser.add_argument("--params", choices=("last", "best"), default="last", help="with RUN_DIR: its last params "
-                        "(params.msgpack), or those of its best evaluation during training (best.msgpack, "
-                        "--eval-every) (default last)")
+    parser.add_argument("--params", choices=tuple(rundir.PARAMS_FILES), default="last", help="with RUN_DIR: its "
+                        "last params (params.msgpack), those of its best evaluation during training (best.msgpack, "
+                        "--eval-every), or of its latest evaluation whose greedy episode cleared the level "
+                        "(clear.msgpack) (default last)")
 
 
 def evaluate_main(argv: list[str] | None = None) -> int:
@@ -148,11 +151,11 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     if args.save and any(getattr(args, k) is not None for k in ("world", "stage", "actions")):
         parser.error("--save keeps evaluations on the run's own level and actions: drop --world, --stage and "
                      "--actions")
-    if args.params == "best" and (args.random or args.source is None or not Path(args.source).is_dir()):
-        parser.error("--params best plays a run directory's best.msgpack: give RUN_DIR")
-    if args.params == "best" and args.save:
+    if args.params != "last" and (args.random or args.source is None or not Path(args.source).is_dir()):
+        parser.error(f"--params {args.params} plays a run directory's {rundir.PARAMS_FILES[args.params]}: give RUN_DIR")
+    if args.params != "last" and args.save:
         parser.error("--save keeps evaluations of the run's last params (bin/compare.py scores them): drop --save "
-                     "or --params best")
+                     f"or --params {args.params}")
     if args.trace and args.random:
         parser.error("--trace needs params: the random policy has no Q-values")
     if (args.source is None) == (not args.random):

@@ -10,7 +10,9 @@ the step alone, so a resumed run writes the same rows as one that never stopped.
 
 Each evaluation is a row of ``evaluations.csv`` (rundir.EVAL_COLUMNS) and TensorBoard scalars
 under ``eval/``. An evaluation that beats every earlier one (win rate, then mean max x_pos)
-writes its params to ``best.msgpack`` and its row to ``best.json``. Choosing the best of many
+writes its params to ``best.msgpack`` and its row to ``best.json``; one whose greedy episode
+reaches the flag writes them to ``clear.msgpack`` and ``clear.json`` (the latest such, as that
+Mario project keeps its model: the params to watch clear the level). Choosing the best of many
 evaluations flatters it: the figure to report for a chosen snapshot is a fresh evaluation on
 other seeds (:data:`FRESH_STREAM`, bin/bench.py learn), never the episodes that chose it.
 """
@@ -32,7 +34,7 @@ from jax_mario.components import make_environment
 from jax_mario.config import Config
 from jax_mario.evaluate import episode_rngs, play, summarize
 from jax_mario.networks import q_network
-from jax_mario.rundir import BEST, BEST_ROW, read_best  # noqa: F401 (read_best: evaluation's public face)
+from jax_mario.rundir import BEST, BEST_ROW, CLEAR, CLEAR_ROW, read_best  # noqa: F401 (read_best: its public face)
 
 # The streams of the evaluation draws: during training (with the step), and the fresh ones of a
 # chosen snapshot, which must not reuse the episodes that chose it.
@@ -136,11 +138,16 @@ class Evaluation(NoEvaluation):
             for name in rundir.EVAL_COLUMNS[3:]:
                 tb.add_scalar(f"eval/{name}", row[name], agent_steps)
         if self.best is None or score(row) > score(self.best):
-            # The params first: a best.json never names params that are not on disk.
-            save_params(self.run_dir / BEST, params)
-            atomic_write(self.run_dir / BEST_ROW, json.dumps(row, indent=1).encode())
+            self._keep(params, row, BEST, BEST_ROW)
             self.best = row
+        if row["greedy_flag"]:
+            self._keep(params, row, CLEAR, CLEAR_ROW)
         return row
+
+    def _keep(self, params, row: dict, params_file: str, row_file: str) -> None:
+        # The params first: a row file never names params that are not on disk.
+        save_params(self.run_dir / params_file, params)
+        atomic_write(self.run_dir / row_file, json.dumps(row, indent=1).encode())
 
     def state(self) -> dict:
         return {"rows": self.rows, "best": self.best, "last": self.last, "seconds": self.seconds}

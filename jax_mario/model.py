@@ -40,11 +40,12 @@ def export(run_dir: Path, which: str, out: Path) -> dict:
     run_dir, out = Path(run_dir), Path(out)
     source = run_dir / rundir.PARAMS_FILES[which]
     if not source.exists():
-        raise CheckpointError(f"{source}: no such file" + (" (the run was trained without --eval-every)"
-                                                            if which == "best" else ""))
+        raise CheckpointError(f"{source}: no such file" + ({"best": " (the run was trained without --eval-every)",
+                                                             "clear": " (no evaluation's greedy episode cleared the "
+                                                             "level)"}.get(which, "")))
     rundir.read_config(run_dir)  # a one-line CheckpointError for a run without a readable config
     record = json.loads((run_dir / "config.json").read_text())
-    chosen = rundir.read_best(run_dir) if which == "best" else None
+    chosen = rundir.read_best(run_dir, which) if which != "last" else None
     steps = chosen["agent_steps"] if chosen else rundir.trained_so_far(run_dir)[0]
     record["model"] = {"run_dir": str(run_dir), "params": which, "agent_steps": steps, "chosen_by": chosen}
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -61,7 +62,8 @@ def export_main(argv: list[str] | None = None) -> int:
                     "they need beside it as JSON (bin/evaluate.py plays it).")
     parser.add_argument("run_dir", metavar="RUN_DIR", help="a run directory")
     parser.add_argument("--params", choices=tuple(rundir.PARAMS_FILES), default="best",
-                        help="its best evaluation's params (best.msgpack) or its last (default best)")
+                        help="its best evaluation's params (best.msgpack), its latest greedy clear's "
+                        "(clear.msgpack) or its last (default best)")
     parser.add_argument("--out", required=True, metavar="FILE.msgpack", help="where to write them")
     args = parser.parse_args(argv)
     if Path(args.out).suffix != ".msgpack":

@@ -27,9 +27,13 @@ from jax_mario.config import Config
 
 CSV_COLUMNS = ("episode", "agent_steps", "wall_seconds", "reward", "max_x_pos", "end_x_pos", "flag_get", "length",
                "epsilon", "mean_loss", "mean_q", "mean_abs_td", "steps_per_s", "start_x_pos", "restarted")
-# The params files a run writes: its last online params and its best evaluation's (jax_mario.evaluation).
+# The params files a run writes: its last online params, its best evaluation's and those of its
+# latest evaluation whose greedy episode cleared the level (jax_mario.evaluation); each chosen
+# one's evaluation row beside it.
 BEST, BEST_ROW = "best.msgpack", "best.json"
-PARAMS_FILES = {"last": "params.msgpack", "best": BEST}
+CLEAR, CLEAR_ROW = "clear.msgpack", "clear.json"
+PARAMS_FILES = {"last": "params.msgpack", "best": BEST, "clear": CLEAR}
+CHOSEN_ROWS = {"best": BEST_ROW, "clear": CLEAR_ROW}
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "gymnasium", "gym-super-mario-bros", "nes-py", "numpy")
 
 
@@ -79,14 +83,14 @@ def discard_outputs(run_dir: Path) -> None:
     import shutil
 
     run_dir = Path(run_dir)
-    for name in ("episodes.csv", "evaluations.csv", *PARAMS_FILES.values(), BEST_ROW, "evaluate.json"):
+    for name in ("episodes.csv", "evaluations.csv", *PARAMS_FILES.values(), *CHOSEN_ROWS.values(), "evaluate.json"):
         (run_dir / name).unlink(missing_ok=True)
     shutil.rmtree(run_dir / "tb", ignore_errors=True)
 
 
-def read_best(run_dir: Path) -> dict | None:
-    """best.json's row: the evaluation whose params best.msgpack holds; None if the run has none."""
-    path = Path(run_dir) / BEST_ROW
+def read_best(run_dir: Path, which: str = "best") -> dict | None:
+    """The row of the evaluation whose params ``which`` (best, clear) holds; None if the run has none."""
+    path = Path(run_dir) / CHOSEN_ROWS[which]
     return json.loads(path.read_text()) if path.exists() else None
 
 

@@ -96,7 +96,7 @@ def test_rows_and_best_snapshot_of_hand_made_policies(tmp_path):
     policies = iter([LEFT, RIGHT, LEFT, RIGHT])
     ev = evaluation.Evaluation(config, tmp_path, lambda params, obs: constant_q(params["a"])(params, obs))
     try:
-        got = [ev.evaluate({"a": next(policies)}, 10 * k, k, 1.0 * k) for k in (1, 2, 3, 4)]
+        got = [ev.evaluate({"a": next(policies), "k": k}, 10 * k, k, 1.0 * k) for k in (1, 2, 3, 4)]
     finally:
         ev.close()
     left = {"greedy_flag": 0, "greedy_max_x": 1, "win_rate": 0.0, "mean_max_x": 1.0, "best_max_x": 1}
@@ -105,9 +105,11 @@ def test_rows_and_best_snapshot_of_hand_made_policies(tmp_path):
         assert {key: row[key] for key in want} == want
         assert (row["agent_steps"], row["episodes"], row["wall_seconds"]) == (10 * k, k, k)
     assert [int(r["agent_steps"]) for r in eval_rows(tmp_path)] == [10, 20, 30, 40]
-    # Best: the first right-walking one; the second only ties it.
+    # Best: the first right-walking one; the second only ties it. Clear: the latest greedy clear.
     assert evaluation.read_best(tmp_path)["agent_steps"] == 20
-    assert serialization.msgpack_restore((tmp_path / "best.msgpack").read_bytes()) == {"a": RIGHT}
+    assert serialization.msgpack_restore((tmp_path / "best.msgpack").read_bytes()) == {"a": RIGHT, "k": 2}
+    assert evaluation.read_best(tmp_path, "clear") == got[3]
+    assert serialization.msgpack_restore((tmp_path / "clear.msgpack").read_bytes()) == {"a": RIGHT, "k": 4}
     assert ev.state() == {"rows": 4, "best": got[1], "last": got[3],
                           "seconds": pytest.approx(sum(r["eval_seconds"] for r in got))}
 
@@ -149,6 +151,15 @@ def test_best_msgpack_holds_the_params_of_the_best_row(learned, tmp_path):
     assert (tmp_path / "to-best" / "params.msgpack").read_bytes() == (learned / "best.msgpack").read_bytes()
 
 
+def test_clear_msgpack_holds_the_params_of_the_latest_greedy_clear(learned, tmp_path):
+    clears = [r for r in eval_rows(learned) if r["greedy_flag"] == "1"]
+    clear = evaluation.read_best(learned, "clear")
+    assert clears and clear["agent_steps"] == int(clears[-1]["agent_steps"]) and clear["greedy_flag"] == 1
+    assert train_main([*CORRIDOR, "--run-dir", str(tmp_path / "to-clear"), "--total-steps",
+                       str(clear["agent_steps"])]) == 0
+    assert (tmp_path / "to-clear" / "params.msgpack").read_bytes() == (learned / "clear.msgpack").read_bytes()
+
+
 def test_a_run_killed_between_evaluations_resumes_to_the_same_rows(learned, tmp_path):
     d = tmp_path / "killed"
     cmd = [sys.executable, str(ROOT / "bin" / "train.py"), *CORRIDOR, "--run-dir", str(d), "--total-steps", "400",
@@ -167,14 +178,17 @@ def test_a_run_killed_between_evaluations_resumes_to_the_same_rows(learned, tmp_
     assert train_main(["--resume", str(d), "--no-progress"]) == 0
     assert untimed_evals(d) == untimed_evals(learned)
     assert untimed(rows(d)) == untimed(rows(learned))
-    for name in ("params.msgpack", "best.msgpack"):
+    for name in ("params.msgpack", "best.msgpack", "clear.msgpack"):
         assert (d / name).read_bytes() == (learned / name).read_bytes()
-    assert json.loads((d / "best.json").read_text())["agent_steps"] == evaluation.read_best(learned)["agent_steps"]
+    for which in ("best", "clear"):  # the rows, but for their wall-clock seconds
+        assert evaluation.read_best(d, which)["agent_steps"] == evaluation.read_best(learned, which)["agent_steps"]
 
 
 def test_evaluate_plays_the_best_params(learned, capsys):
     assert evaluate_main([str(learned), "--params", "best", "--episodes", "2", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["win_rate"] == 1.0
+    assert evaluate_main([str(learned), "--params", "clear", "--episodes", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["win_rate"] == 1.0  # greedy: it clears, as its row says
 
 
 def test_an_exported_agent_plays_as_its_run_with_its_config_beside_it(learned, tmp_path, capsys):
@@ -194,6 +208,10 @@ def test_an_exported_agent_plays_as_its_run_with_its_config_beside_it(learned, t
     assert shipped["per_episode"] == from_run["per_episode"] and shipped["win_rate"] == from_run["win_rate"]
     assert export_main([str(learned), "--params", "last", "--out", str(tmp_path / "last.msgpack")]) == 0
     assert json.loads((tmp_path / "last.json").read_text())["model"]["agent_steps"] == 400
+    assert export_main([str(learned), "--params", "clear", "--out", str(tmp_path / "clear.msgpack")]) == 0
+    chosen = json.loads((tmp_path / "clear.json").read_text())["model"]
+    assert chosen["chosen_by"] == evaluation.read_best(learned, "clear") and chosen["chosen_by"]["greedy_flag"] == 1
+    assert (tmp_path / "clear.msgpack").read_bytes() == (learned / "clear.msgpack").read_bytes()
 
 
 def test_export_errors(tmp_path, capsys):
@@ -215,6 +233,12 @@ def test_evaluate_best_of_a_run_without_one(tmp_path, capsys):
     assert train_main([*CORRIDOR, "--run-dir", str(d), "--total-steps", "40"]) == 0
     assert evaluate_main([str(d), "--params", "best"]) == 1
     assert "best.msgpack" in capsys.readouterr().err
+    assert evaluate_main([str(d), "--params", "clear"]) == 1
+    err = capsys.readouterr().err
+    assert "clear.msgpack: no such file (no evaluation's greedy episode has reached the flag" in err
+    assert err.count("\n") == 1
+    assert export_main([str(d), "--params", "clear", "--out", str(tmp_path / "c.msgpack")]) == 1
+    assert "cleared the level" in capsys.readouterr().err and not (tmp_path / "c.msgpack").exists()
 
 
 @pytest.mark.parametrize("argv, message", [
