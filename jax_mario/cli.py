@@ -106,9 +106,7 @@ def params_source(source: Path, which: str = "last") -> tuple[Config, Path, bool
     if source.is_dir():
         config, params_path = rundir.read_config(source), source / rundir.PARAMS_FILES[which]
         if not params_path.exists() and which != "last":
-            why = {"best": "the run was trained without --eval-every, or has not reached its first evaluation",
-                   "clear": "no evaluation's greedy episode has reached the flag, or the run has no --eval-every"}
-            raise FileNotFoundError(f"{params_path}: no such file ({why[which]})")
+            raise FileNotFoundError(f"{params_path}: no such file ({rundir.MISSING[which]})")
         return config, params_path, config.dueling
     shipped = read_model_config(source)
     return (Config(), source, None) if shipped is None else (shipped, source, shipped.dueling)

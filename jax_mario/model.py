@@ -40,9 +40,8 @@ def export(run_dir: Path, which: str, out: Path) -> dict:
     run_dir, out = Path(run_dir), Path(out)
     source = run_dir / rundir.PARAMS_FILES[which]
     if not source.exists():
-        raise CheckpointError(f"{source}: no such file" + ({"best": " (the run was trained without --eval-every)",
-                                                             "clear": " (no evaluation's greedy episode cleared the "
-                                                             "level)"}.get(which, "")))
+        raise CheckpointError(f"{source}: no such file"
+                              + (f" ({rundir.MISSING[which]})" if which in rundir.MISSING else ""))
     rundir.read_config(run_dir)  # a one-line CheckpointError for a run without a readable config
     record = json.loads((run_dir / "config.json").read_text())
     chosen = rundir.read_best(run_dir, which) if which != "last" else None

@@ -34,6 +34,10 @@ BEST, BEST_ROW = "best.msgpack", "best.json"
 CLEAR, CLEAR_ROW = "clear.msgpack", "clear.json"
 PARAMS_FILES = {"last": "params.msgpack", "best": BEST, "clear": CLEAR}
 CHOSEN_ROWS = {"best": BEST_ROW, "clear": CLEAR_ROW}
+# Why a chosen params file can be missing: the one reason evaluate.py, perturb.py and export.py give.
+MISSING = {"best": "the run was trained without --eval-every, or has not reached its first evaluation",
+           "clear": "no evaluation's greedy episode has reached the flag and cleared the level, or the run has "
+                    "no --eval-every"}
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "gymnasium", "gym-super-mario-bros", "nes-py", "numpy")
 
 
