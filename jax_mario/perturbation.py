@@ -14,7 +14,8 @@ Without a horizon the branches give, step by step, the chance that one random ac
 loses the episode, and from it a prediction of the epsilon win rate:
 prod_t (1 - epsilon * (1/n) * sum_{a != g_t} lost(t, a)) (a random action is uniform over all
 n, the greedy one among them), each sampled step standing for ``every`` steps; it ignores a
-second random action after a first, so it is an upper bound when wrong actions compound.
+second random action after a first, which may compound the first or undo it, so it bounds the
+win rate neither way (measured: 19.1 % predicted and 19 % fresh; 35 % and 49 %, docs/results.md).
 """
 
 from __future__ import annotations
