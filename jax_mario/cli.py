@@ -138,7 +138,10 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stall-steps", type=int, help="end an episode when x_pos has not grown for N steps")
     parser.add_argument("--trace", metavar="FILE.csv", help="write every step's x_pos, action and Q-values "
                         "(draw it with bin/plot.py --trace)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the exploration draws (default 0)")
+    parser.add_argument("--sticky", type=float, default=0.0, metavar="P", help="play under sticky actions: at "
+                        "every frame, with probability P, the previous frame's buttons repeat (Machado et al. "
+                        "2018: 0.25; default 0, the paper's deterministic emulator)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the exploration (and sticky) draws (default 0)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     parser.add_argument("--save", action="store_true", help="also keep the result in RUN_DIR/evaluate.json, "
                         "by epsilon (bin/compare.py --metric eval_win_rate|eval_max_x reads it)")
@@ -164,6 +167,11 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         parser.error(f"cannot record to {args.record}: valid formats are .gif, .mp4")
     if args.fps <= 0:
         parser.error(f"invalid --fps {args.fps}: must be > 0")
+    if not 0 <= args.sticky < 1:
+        parser.error(f"invalid --sticky {args.sticky}: a probability in [0, 1) (Machado et al.'s protocol: 0.25)")
+    if args.sticky and args.save:
+        parser.error("--save keeps evaluations of the run's own environment (bin/compare.py scores them): drop "
+                     "--save or --sticky")
 
     import json
 
@@ -180,7 +188,8 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         config = config.replace(**changes)
         if args.render:
             check_display()  # before anything is loaded or played
-        env = make_environment(config, render_mode="rgb_array" if args.record or args.render else None)
+        env = make_environment(config, render_mode="rgb_array" if args.record or args.render else None,
+                               sticky=args.sticky)
         params = None if args.random else load_params(params_path, int(env.action_space.n), dueling)
     except ValueError as e:
         parser.error(str(e))
@@ -200,19 +209,20 @@ def evaluate_main(argv: list[str] | None = None) -> int:
             recorder.close()
     if trace is not None:
         write_trace(Path(args.trace), trace, env.get_action_meanings())
-    result = rundir.with_settings(result, config, args.seed, args.source, args.record)
+    result = rundir.with_settings(result, config, args.seed, args.source, args.record, args.sticky)
     if args.save:
         print(f"saved to {rundir.save_evaluation(Path(args.source), result)}", file=sys.stderr)
     if args.json:
         print(json.dumps(result))
     else:
         who = "random policy" if args.random else f"{params_path} at epsilon {args.epsilon}"
-        print(f"{who}, {config.world}-{config.stage}, {args.episodes} episodes: win rate "
+        where = f"{config.world}-{config.stage}" + (f" under sticky actions p={args.sticky}" if args.sticky else "")
+        print(f"{who}, {where}, {args.episodes} episodes: win rate "
               f"{100 * result['win_rate']:.0f} %, max x_pos mean {result['mean_max_x_pos']:.0f} / max "
               f"{result['max_max_x_pos']}, mean reward {result['mean_reward']:.1f}")
         if args.record:
             print(f"recorded to {args.record}")
-        if not args.random and args.epsilon == 0 and args.episodes > 1:
+        if not args.random and args.epsilon == 0 and not args.sticky and args.episodes > 1:
             print("note: at epsilon 0 the deterministic emulator replays the same episode each time")
     return 0
 

@@ -204,11 +204,13 @@ def _evaluations(run_dir: Path) -> tuple[Path, dict]:
     return path, json.loads(path.read_text()) if path.exists() else {}
 
 
-def with_settings(result: dict, config: Config, seed: int, source: str | None, record: str | None) -> dict:
+def with_settings(result: dict, config: Config, seed: int, source: str | None, record: str | None,
+                  sticky: float = 0.0) -> dict:
     """``result`` (jax_mario.evaluate.evaluate's) with what it was played under, as evaluate.json keeps it:
-    the level, the stall truncation, the seed, the params' source and the recording, if any."""
+    the level, the stall truncation, the seed, the params' source, the recording, if any, and the
+    sticky-action probability (0: the paper's deterministic emulator)."""
     return {**result, "world": config.world, "stage": config.stage, "stall_steps": config.stall_steps,
-            "seed": seed, "source": source, "record": record}
+            "seed": seed, "source": source, "record": record, "sticky": sticky}
 
 
 def save_evaluation(run_dir: Path, result: dict) -> Path:
