@@ -122,7 +122,8 @@ def add_source_flags(parser: Parser) -> None:
                         "(clear.msgpack) (default last)")
 
 
-def evaluate_main(argv: list[str] | None = None) -> int:
+def evaluate_parser() -> Parser:
+    """evaluate.py's command line."""
     parser = Parser(prog="evaluate.py", description="Play saved params, or the random policy, on Super Mario "
                     "Bros; print the win rate, max x_pos and reward; optionally record the episodes.")
     add_source_flags(parser)
@@ -145,7 +146,12 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     parser.add_argument("--save", action="store_true", help="also keep the result in RUN_DIR/evaluate.json, "
                         "by epsilon (bin/compare.py --metric eval_win_rate|eval_max_x reads it)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def check_evaluate_args(parser: Parser, args) -> None:
+    """One line and exit 2 (parser.error) for evaluate.py's flags that contradict each other or are out
+    of range, before anything is loaded or played."""
     if args.save and (args.random or args.source is None or not Path(args.source).is_dir()):
         parser.error("--save keeps the result in a run directory's evaluate.json: give RUN_DIR, not a params "
                      "file or --random")
@@ -172,6 +178,13 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     if args.sticky and args.save:
         parser.error("--save keeps evaluations of the run's own environment (bin/compare.py scores them): drop "
                      "--save or --sticky")
+
+
+
+def evaluate_main(argv: list[str] | None = None) -> int:
+    parser = evaluate_parser()
+    args = parser.parse_args(argv)
+    check_evaluate_args(parser, args)
 
     import json
 
