@@ -180,7 +180,6 @@ def check_evaluate_args(parser: Parser, args) -> None:
                      "--save or --sticky")
 
 
-
 def evaluate_main(argv: list[str] | None = None) -> int:
     parser = evaluate_parser()
     args = parser.parse_args(argv)
