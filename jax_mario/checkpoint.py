@@ -27,7 +27,7 @@ from flax import serialization, traverse_util
 
 from jax_mario import chunkstore
 from jax_mario.chunkstore import CheckpointError, atomic_write  # noqa: F401 (defined there, used elsewhere too)
-from jax_mario.networks import head_of, init_params
+from jax_mario.networks import head_of, init_params, stacked_members
 
 FORMAT = 2  # 1: the arrays as npy files in the step directory, still read
 CHUNKS = "chunks"  # checkpoint/chunks/: every checkpoint's array chunks, shared between them
@@ -108,13 +108,15 @@ def load_params(path: Path, num_actions: int | None = None, dueling: bool | None
     """Params saved by :func:`save_params`, checked against the Q-network they are for.
 
     The head (plain, or dueling as Wang et al. 2016) and the action count are read from
-    the file; ``num_actions`` and ``dueling``, when given, must match them. Use the params
-    with ``jax_mario.networks.q_network(*jax_mario.networks.head_of(params)).apply(params, obs)``.
+    the file; ``num_actions`` and ``dueling``, when given, must match them. A stack of K params
+    (a snapshot ensemble) loads as one, every array with a leading axis of K. Play either with
+    ``jax_mario.ensemble.q_function(params)(params, obs)``.
     """
     restored = _restore_msgpack(Path(path))
     try:
         found, found_dueling = head_of(restored)
-    except ValueError:
+        members = stacked_members(restored)
+    except (ValueError, TypeError):
         raise CheckpointError(f"{path}: does not hold Q-network params "
                               "(no params/Dense_1 or params/advantage)") from None
     mismatch = head_mismatch(found_dueling, dueling)
@@ -124,8 +126,11 @@ def load_params(path: Path, num_actions: int | None = None, dueling: bool | None
         raise CheckpointError(f"{path}: params are for {found} actions, but the action set has {num_actions}")
     template = jax.eval_shape(functools.partial(init_params, num_actions=found, dueling=found_dueling),
                               jax.random.key(0))
-    head = "dueling " if found_dueling else ""
-    check_like(Path(path), template, restored, f"{head}Q-network params for {found} actions")
+    what = f"{'dueling ' if found_dueling else ''}Q-network params for {found} actions"
+    if members:  # a snapshot ensemble (jax_mario.ensemble): every array gains a leading axis of K
+        template = jax.tree.map(lambda x: jax.ShapeDtypeStruct((members, *x.shape), x.dtype), template)
+        what = f"a stack of {members} {what}"
+    check_like(Path(path), template, restored, what)
     return jax.tree.map(jax.numpy.asarray, restored)
 
 

@@ -120,6 +120,9 @@ def add_source_flags(parser: Parser) -> None:
                         "last params (params.msgpack), those of its best evaluation during training (best.msgpack, "
                         "--eval-every), or of its latest evaluation whose greedy episode cleared the level "
                         "(clear.msgpack) (default last)")
+    parser.add_argument("--ensemble", nargs="+", metavar="PARAMS", help="play the mean of the Q-values of "
+                        "these params files and PARAMS_OR_RUN_DIR's (a snapshot ensemble, jax_mario.ensemble); "
+                        "every member must be the same network")
 
 
 def evaluate_parser() -> Parser:
@@ -175,6 +178,9 @@ def check_evaluate_args(parser: Parser, args) -> None:
         parser.error(f"invalid --fps {args.fps}: must be > 0")
     if not 0 <= args.sticky < 1:
         parser.error(f"invalid --sticky {args.sticky}: a probability in [0, 1) (Machado et al.'s protocol: 0.25)")
+    if args.ensemble and (args.random or args.save):
+        parser.error("--ensemble plays the mean of several params: drop --random and --save (evaluate.json keeps "
+                     "the run's own last params)")
     if args.sticky and args.save:
         parser.error("--save keeps evaluations of the run's own environment (bin/compare.py scores them): drop "
                      "--save or --sticky")
@@ -187,7 +193,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     import json
 
-    from jax_mario.checkpoint import load_params
+    from jax_mario.ensemble import load_policy
     from jax_mario.evaluate import Recorder, evaluate, write_trace
     from jax_mario.window import NoDisplay, Sinks, Window, check_display
     from jax_mario.components import make_environment
@@ -202,7 +208,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
             check_display()  # before anything is loaded or played
         env = make_environment(config, render_mode="rgb_array" if args.record or args.render else None,
                                sticky=args.sticky)
-        params = None if args.random else load_params(params_path, int(env.action_space.n), dueling)
+        params = None if args.random else load_policy(params_path, int(env.action_space.n), dueling, args.ensemble)
     except ValueError as e:
         parser.error(str(e))
     except (CheckpointError, NoDisplay, FileNotFoundError) as e:
@@ -222,6 +228,8 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     if trace is not None:
         write_trace(Path(args.trace), trace, env.get_action_meanings())
     result = rundir.with_settings(result, config, args.seed, args.source, args.record, args.sticky)
+    if args.ensemble:
+        result["ensemble"] = args.ensemble
     if args.save:
         print(f"saved to {rundir.save_evaluation(Path(args.source), result)}", file=sys.stderr)
     if args.json:
@@ -262,7 +270,7 @@ def perturb_main(argv: list[str] | None = None) -> int:
 
     import json
 
-    from jax_mario.checkpoint import load_params
+    from jax_mario.ensemble import load_policy
     from jax_mario.evaluation import Players
     from jax_mario.perturbation import probe, summarize, write_rows
 
@@ -270,7 +278,7 @@ def perturb_main(argv: list[str] | None = None) -> int:
         config, params_path, dueling = params_source(Path(args.source), args.params)
         players = Players(config, args.slots)
         names = players.envs[0].get_action_meanings()
-        params = load_params(params_path, players.num_actions, dueling)
+        params = load_policy(params_path, players.num_actions, dueling, args.ensemble)
     except ValueError as e:
         parser.error(str(e))
     except (CheckpointError, FileNotFoundError) as e:
@@ -284,7 +292,7 @@ def perturb_main(argv: list[str] | None = None) -> int:
         write_rows(Path(args.csv), rows)
     result = summarize(greedy, rows, players.num_actions, args.every, args.epsilon, args.horizon)
     if args.json:
-        print(json.dumps({**result, "source": args.source, "params": args.params}))
+        print(json.dumps({**result, "source": args.source, "params": args.params, "ensemble": args.ensemble}))
         return 0
     print(f"{params_path}: greedy episode {'flag' if greedy['flag_get'] else 'no flag'} at max x_pos "
           f"{greedy['max_x_pos']} in {greedy['length']} steps; {result['branches']} branches (every {args.every}"

@@ -134,6 +134,9 @@ class Config:
                                   type=int)
     eval_episodes: int = _opt(10, "evaluation during training: episodes at --eval-epsilon, besides the greedy one")
     eval_epsilon: float = _opt(0.02, "evaluation during training: exploration (the paper's agents kept 0.02)")
+    keep_clears: bool = _opt(False, "evaluation during training: keep the params of every evaluation whose greedy "
+                             "episode clears the level as snapshots/clear-STEP.msgpack (its row beside it), the "
+                             "members of a snapshot ensemble (bin/export.py --ensemble)")
     # -- the run ---------------------------------------------------------------------------------
     run_dir: str | None = _opt(None, "where to write the run (default runs/<variant>-<world>-<stage>-"
                                "seed<seed>-<timestamp>)", type=str)
@@ -167,7 +170,8 @@ class Config:
         _require("priority_beta", 0 <= self.priority_beta <= 1, "must be in [0, 1]")
         _require("priority_eps", self.priority_eps > 0, "must be > 0")
         _require("restart_prob", 0 <= self.restart_prob <= 1, "must be in [0, 1]")
-        _require("dueling", isinstance(self.dueling, bool), "must be true or false")
+        for name in ("dueling", "keep_clears"):
+            _require(name, isinstance(getattr(self, name), bool), "must be true or false")
         _require("demo_share", 0 <= self.demo_share < 1, "must be in [0, 1)")
         _require("demo_margin", self.demo_margin >= 0, "must be >= 0")
         _require("demo_margin_weight", self.demo_margin_weight >= 0, "must be >= 0")

@@ -22,7 +22,7 @@ import jax
 import numpy as np
 
 from jax_mario.exploration import make_policy
-from jax_mario.networks import head_of, q_network
+from jax_mario.ensemble import q_values
 
 RECORD_FORMATS = (".gif", ".mp4")
 NES_FPS = 60
@@ -72,12 +72,12 @@ def evaluate(env, params=None, episodes: int = 10, epsilon: float = 0.0, seed: i
     Returns the summary and, per episode, reward, max x_pos, flag and length. With a
     ``trace`` list (and params), every step appends its x_pos, action, Q-values and
     whether the action was off the greedy one. The network follows the params: the
-    paper's head or the dueling one (Wang et al. 2016), read from their layer names.
+    paper's head or the dueling one (Wang et al. 2016), read from their layer names, or the
+    mean of a stack's members (jax_mario.ensemble).
     """
     n = int(env.action_space.n)
-    network = q_network(n, head_of(params).dueling) if params is not None else None
-    act = make_policy(network.apply) if params is not None else None
-    q_values = jax.jit(network.apply) if trace is not None and params is not None else None
+    act = make_policy(q_values) if params is not None else None
+    q_fn = jax.jit(q_values) if trace is not None and params is not None else None
     key, rng = jax.random.key(seed), np.random.default_rng(seed)
     rows = []
     t = 0
@@ -91,8 +91,8 @@ def evaluate(env, params=None, episodes: int = 10, epsilon: float = 0.0, seed: i
                 action = int(rng.integers(n))
             else:
                 action = int(act(params, obs[None], epsilon, jax.random.fold_in(key, t))[0])
-            if q_values is not None:
-                q = np.asarray(q_values(params, obs[None])[0])
+            if q_fn is not None:
+                q = np.asarray(q_fn(params, obs[None])[0])
                 trace.append({"episode": episode + 1, "step": length, "x_pos": int(info["x_pos"]),
                               "action": action, "explored": int(action != int(q.argmax())), "q": q.tolist()})
             obs, r, terminated, truncated, info = env.step(action)

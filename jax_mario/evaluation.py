@@ -12,7 +12,9 @@ Each evaluation is a row of ``evaluations.csv`` (rundir.EVAL_COLUMNS) and Tensor
 under ``eval/``. An evaluation that beats every earlier one (win rate, then mean max x_pos)
 writes its params to ``best.msgpack`` and its row to ``best.json``; one whose greedy episode
 reaches the flag writes them to ``clear.msgpack`` and ``clear.json`` (the latest such, as that
-Mario project keeps its model: the params to watch clear the level). Choosing the best of many
+Mario project keeps its model: the params to watch clear the level), and with ``keep_clears`` to
+``snapshots/clear-STEP.msgpack`` as well, every one of them: the members of a snapshot ensemble
+(jax_mario.ensemble). Choosing the best of many
 evaluations flatters it: the figure to report for a chosen snapshot is a fresh evaluation on
 other seeds (:data:`FRESH_STREAM`, bin/bench.py learn), never the episodes that chose it.
 """
@@ -33,13 +35,20 @@ from jax_mario.chunkstore import atomic_write
 from jax_mario.components import make_environment
 from jax_mario.config import Config
 from jax_mario.evaluate import episode_rngs, play, summarize
-from jax_mario.networks import q_network
+from jax_mario.ensemble import q_values
 from jax_mario.rundir import BEST, BEST_ROW, CLEAR, CLEAR_ROW, read_best  # noqa: F401 (read_best: its public face)
 
 # The streams of the evaluation draws: during training (with the step), and the fresh ones of a
 # chosen snapshot, which must not reuse the episodes that chose it.
 DURING_STREAM, FRESH_STREAM = 1, 2
 MAX_SLOTS = 16  # environments played in lockstep: one forward pass serves them all
+SNAPSHOTS = "snapshots"  # --keep-clears: every greedy clear's params, beside best.msgpack and clear.msgpack
+
+
+def snapshot_name(agent_steps: int) -> str:
+    """The name --keep-clears gives a greedy clear's params (and row) in SNAPSHOTS: zero-padded, so that
+    a glob lists them in the order of training."""
+    return f"clear-{agent_steps:010d}"
 
 
 def due(before: int, after: int, every: int | None) -> bool:
@@ -64,14 +73,15 @@ def eval_row(agent_steps: int, episodes: int, wall: float, greedy: dict, explore
 
 class Players:
     """Environments of their own and a thread pool, playing a params' episodes in lockstep
-    (jax_mario.evaluate.play); ``apply_fn`` defaults to the config's Q-network; ``sticky`` plays
+    (jax_mario.evaluate.play); ``apply_fn`` defaults to the network the params are (one Q-network's or
+    a snapshot ensemble's, jax_mario.ensemble.q_values); ``sticky`` plays
     them under sticky actions (Machado et al. 2018)."""
 
     def __init__(self, config: Config, slots: int, apply_fn=None, sticky: float = 0.0):
         self.envs = [make_environment(config, sticky=sticky) for _ in range(slots)]
         self.pool = ThreadPoolExecutor(max_workers=min(slots, os.cpu_count() or 1))
         self.num_actions = int(self.envs[0].action_space.n)
-        self.q_fn = jax.jit(apply_fn or q_network(self.num_actions, config.dueling).apply)
+        self.q_fn = jax.jit(apply_fn or q_values)
 
     def play(self, params, epsilons: list[float], key: tuple[int, ...]) -> list[dict]:
         return play(self.envs, self.q_fn, params, epsilons, episode_rngs(key, len(epsilons)), self.pool)
@@ -142,10 +152,14 @@ class Evaluation(NoEvaluation):
             self.best = row
         if row["greedy_flag"]:
             self._keep(params, row, CLEAR, CLEAR_ROW)
+            if c.keep_clears:
+                name = snapshot_name(agent_steps)
+                self._keep(params, row, f"{SNAPSHOTS}/{name}.msgpack", f"{SNAPSHOTS}/{name}.json")
         return row
 
     def _keep(self, params, row: dict, params_file: str, row_file: str) -> None:
         # The params first: a row file never names params that are not on disk.
+        (self.run_dir / params_file).parent.mkdir(exist_ok=True)
         save_params(self.run_dir / params_file, params)
         atomic_write(self.run_dir / row_file, json.dumps(row, indent=1).encode())
 

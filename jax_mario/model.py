@@ -24,19 +24,30 @@ def config_path(params_path: Path) -> Path:
 
 
 def read_model_config(params_path: Path) -> Config | None:
-    """The config beside a params file, or None for a bare one. CheckpointError for a broken one."""
+    """The config beside a params file, or None for a bare one. CheckpointError for a broken one.
+
+    Params a run kept with an evaluation's row beside them (best.msgpack and best.json, clear.msgpack,
+    snapshots/clear-STEP.msgpack) play with the config of the run whose directory holds them."""
     path = config_path(params_path)
     if not path.exists():
         return None
     try:
-        return Config.from_dict(json.loads(path.read_text())["config"])
+        record = json.loads(path.read_text())
+        if isinstance(record, dict) and "config" not in record and "agent_steps" in record:
+            run = next((d for d in Path(params_path).resolve().parents[:2] if (d / "config.json").exists()), None)
+            if run is not None:
+                return rundir.read_config(run)
+        return Config.from_dict(record["config"])
     except (ValueError, KeyError, TypeError) as e:
         raise CheckpointError(f"{path}: not a model's config ({e})") from None
 
 
-def export(run_dir: Path, which: str, out: Path) -> dict:
-    """Copy run ``which`` params (``last`` or ``best``) to ``out`` and write its config beside it;
-    the record written. CheckpointError when the run has no such params."""
+def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = ()) -> dict:
+    """Copy run ``which`` params (``last``, ``best`` or ``clear``) to ``out`` and write its config beside
+    it; the record written. With ``ensemble``, params files of the same network (snapshots of the run),
+    ``out`` is the stack of them all, run's first (jax_mario.ensemble), and the record lists each with
+    the evaluation row beside it, if any. CheckpointError when the run has no such params or a member
+    is another network."""
     run_dir, out = Path(run_dir), Path(out)
     source = run_dir / rundir.PARAMS_FILES[which]
     if not source.exists():
@@ -48,9 +59,27 @@ def export(run_dir: Path, which: str, out: Path) -> dict:
     steps = chosen["agent_steps"] if chosen else rundir.trained_so_far(run_dir)[0]
     record["model"] = {"run_dir": str(run_dir), "params": which, "agent_steps": steps, "chosen_by": chosen}
     out.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(source, out)
+    if ensemble:
+        from jax_mario.checkpoint import save_params
+        from jax_mario.ensemble import load_policy
+
+        dueling = rundir.read_config(run_dir).dueling
+        save_params(out, load_policy(source, None, dueling, [str(p) for p in ensemble]))
+        record["model"]["ensemble"] = [{"path": str(p), "chosen_by": _evaluation_row(Path(p))} for p in ensemble]
+    else:
+        shutil.copyfile(source, out)
     atomic_write(config_path(out), json.dumps(record, indent=2).encode())
     return record
+
+
+def _evaluation_row(params_path: Path) -> dict | None:
+    """The evaluation row kept beside a snapshot (``clear-STEP.json`` beside ``clear-STEP.msgpack``), or None."""
+    path = config_path(params_path)
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return row if isinstance(row, dict) and "agent_steps" in row else None
 
 
 def export_main(argv: list[str] | None = None) -> int:
@@ -63,14 +92,18 @@ def export_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params", choices=tuple(rundir.PARAMS_FILES), default="best",
                         help="its best evaluation's params (best.msgpack), its latest greedy clear's "
                         "(clear.msgpack) or its last (default best)")
+    parser.add_argument("--ensemble", nargs="+", metavar="PARAMS", help="params files of the same network "
+                        "(the run's snapshots) to stack with them: the agent plays their mean Q-values "
+                        "(jax_mario.ensemble)")
     parser.add_argument("--out", required=True, metavar="FILE.msgpack", help="where to write them")
     args = parser.parse_args(argv)
     if Path(args.out).suffix != ".msgpack":
         parser.error(f"invalid --out {args.out}: the params file's name ends in .msgpack")
     try:
-        record = export(Path(args.run_dir), args.params, Path(args.out))
+        record = export(Path(args.run_dir), args.params, Path(args.out), [Path(p) for p in args.ensemble or ()])
     except CheckpointError as e:
         return fail(str(e))
     print(f"{args.out} (and {config_path(Path(args.out))}): {args.params} params of {args.run_dir}, "
-          f"{record['model']['agent_steps']} agent steps")
+          f"{record['model']['agent_steps']} agent steps"
+          + (f", stacked with {len(args.ensemble)} more" if args.ensemble else ""))
     return 0

@@ -96,14 +96,23 @@ class Head(NamedTuple):
 def head_of(params) -> Head:
     """The head and action count of a params pytree (``{"params": {...}}``), from its layer names.
 
-    Works on restored state dicts, initialised params and ``jax.eval_shape`` templates alike;
-    raises ValueError when the pytree holds neither head.
+    Works on restored state dicts, initialised params and ``jax.eval_shape`` templates alike, and on
+    a stack of them (jax_mario.ensemble); raises ValueError when the pytree holds neither head.
     """
+    return Head(int(_output_bias(params).shape[-1]), "advantage" in params["params"])
+
+
+def stacked_members(params) -> int:
+    """0 for one Q-network's params; K for a stack of K of them (a leading axis on every array,
+    jax_mario.ensemble). ValueError when the pytree holds neither head."""
+    bias = _output_bias(params)
+    return 0 if len(bias.shape) == 1 else int(bias.shape[0])
+
+
+def _output_bias(params):
     try:
         layers = params["params"]
-        if "advantage" in layers:
-            return Head(int(layers["advantage"]["bias"].shape[0]), True)
-        return Head(int(layers["Dense_1"]["bias"].shape[0]), False)
+        return layers["advantage"]["bias"] if "advantage" in layers else layers["Dense_1"]["bias"]
     except (KeyError, TypeError, AttributeError, IndexError):
         raise ValueError("not Q-network params (neither params/Dense_1 nor params/advantage)") from None
 
