@@ -110,7 +110,7 @@ def load_params(path: Path, num_actions: int | None = None, dueling: bool | None
     The head (plain, or dueling as Wang et al. 2016) and the action count are read from
     the file; ``num_actions`` and ``dueling``, when given, must match them. A stack of K params
     (a snapshot ensemble) loads as one, every array with a leading axis of K. Play either with
-    ``jax_mario.ensemble.q_function(params)(params, obs)``.
+    ``jax_mario.ensemble.q_values(params, obs)``.
     """
     restored = _restore_msgpack(Path(path))
     try:

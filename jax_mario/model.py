@@ -33,7 +33,7 @@ def read_model_config(params_path: Path) -> Config | None:
         return None
     try:
         record = json.loads(path.read_text())
-        if isinstance(record, dict) and "config" not in record and "agent_steps" in record:
+        if _is_row(record):
             run = next((d for d in Path(params_path).resolve().parents[:2] if (d / "config.json").exists()), None)
             if run is not None:
                 return rundir.read_config(run)
@@ -53,7 +53,7 @@ def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = ()) -> d
     if not source.exists():
         raise CheckpointError(f"{source}: no such file"
                               + (f" ({rundir.MISSING[which]})" if which in rundir.MISSING else ""))
-    rundir.read_config(run_dir)  # a one-line CheckpointError for a run without a readable config
+    config = rundir.read_config(run_dir)  # a one-line CheckpointError for a run without a readable config
     record = json.loads((run_dir / "config.json").read_text())
     chosen = rundir.read_best(run_dir, which) if which != "last" else None
     steps = chosen["agent_steps"] if chosen else rundir.trained_so_far(run_dir)[0]
@@ -63,8 +63,7 @@ def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = ()) -> d
         from jax_mario.checkpoint import save_params
         from jax_mario.ensemble import load_policy
 
-        dueling = rundir.read_config(run_dir).dueling
-        save_params(out, load_policy(source, None, dueling, [str(p) for p in ensemble]))
+        save_params(out, load_policy(source, None, config.dueling, ensemble))
         record["model"]["ensemble"] = [{"path": str(p), "chosen_by": _evaluation_row(Path(p))} for p in ensemble]
     else:
         shutil.copyfile(source, out)
@@ -79,7 +78,12 @@ def _evaluation_row(params_path: Path) -> dict | None:
         row = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    return row if isinstance(row, dict) and "agent_steps" in row else None
+    return row if _is_row(row) else None
+
+
+def _is_row(record) -> bool:
+    """Whether a JSON record is an evaluation's row (best.json, clear.json, a snapshot's), not a model's."""
+    return isinstance(record, dict) and "agent_steps" in record and "config" not in record
 
 
 def export_main(argv: list[str] | None = None) -> int:
