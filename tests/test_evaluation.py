@@ -165,14 +165,14 @@ def test_a_run_killed_between_evaluations_resumes_to_the_same_rows(learned, tmp_
     cmd = [sys.executable, str(ROOT / "bin" / "train.py"), *CORRIDOR, "--run-dir", str(d), "--total-steps", "400",
            "--eval-every", "50", "--checkpoint-every", "100"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 180
+    deadline = time.time() + 900  # a bound against a hang, not a timing: contention only slows the run to its kill
     # Past the checkpoint at step 100 and at least one evaluation after it: SIGKILL, no checkpoint of its own.
     while time.time() < deadline and proc.poll() is None:
         if (d / "checkpoint" / "latest").exists() and (d / "evaluations.csv").exists() and len(eval_rows(d)) >= 3:
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    assert proc.wait() == -signal.SIGKILL, "the run ended before it was killed: nothing was resumed"
     killed_at = len(eval_rows(d))
     assert killed_at >= 3
     assert train_main(["--resume", str(d), "--no-progress"]) == 0

@@ -8,6 +8,7 @@ child=
 trap 'echo "$(date -u +%FT%H:%M) queue: SIGTERM"; [ -n "$child" ] && kill -TERM "$child"; wait "$child"; exit 0' TERM INT
 job() {  # job NAME CODE_DIR JSON LOG COMMAND...
   local name=$1 code=$2 json=$3 log=$4; shift 4
+  mkdir -p "$(dirname "$json")"
   if [ -s "$json" ]; then echo "$name: done ($json)"; return 0; fi
   echo "$(date -u +%FT%H:%M) $name: start/resume"
   (cd "$code" && PYTHONPATH=$code exec "$PY" "$@" > "$json.part" 2>> "$log") & child=$!
@@ -15,14 +16,12 @@ job() {  # job NAME CODE_DIR JSON LOG COMMAND...
   if [ $rc -eq 0 ] && [ -s "$json.part" ]; then mv "$json.part" "$json"; echo "$(date -u +%FT%H:%M) $name: done"; return 0; fi
   echo "$(date -u +%FT%H:%M) $name: stopped rc=$rc"; exit 1
 }
-C=~/runs/code-ccb3a8e  # every job from here on: clear.msgpack kept at every greedy clear
+C=~/runs/code-424713d  # machine lost 2026-12-18: seeds 1, 2 anew, every greedy clear kept (--keep-clears)
 F=~/runs/flag-eval
-job flag-seed0-1m $C $F/seed0-1m.json $F/seed0.log \
-  bin/bench.py learn --preset flag --seeds 0 --total-steps 1000000 --run-root $F --no-progress --json
 job flag-seed1-300k $C $F/seed1-300k.json $F/seed1.log \
-  bin/bench.py learn --preset flag --seeds 1 --total-steps 300000 --run-root $F --no-progress --json
+  bin/bench.py learn --preset flag --seeds 1 --total-steps 300000 --keep-clears --run-root $F --no-progress --json
 job flag-seed2-300k $C $F/seed2-300k.json $F/seed2.log \
-  bin/bench.py learn --preset flag --seeds 2 --total-steps 300000 --run-root $F --no-progress --json
+  bin/bench.py learn --preset flag --seeds 2 --total-steps 300000 --keep-clears --run-root $F --no-progress --json
 # Issue 23: the ablation without the backward curriculum, then two levers for robustness.
 job demo-nobackward $C ~/runs/demo-nobackward/seed0.json ~/runs/demo-nobackward/seed0.log \
   bin/bench.py learn --preset demo --restarts none --seeds 0 --total-steps 100000 --run-root ~/runs/demo-nobackward --no-progress --json
