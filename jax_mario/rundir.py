@@ -177,17 +177,27 @@ def _read_csv(path: Path, columns: tuple[str, ...], run_dir: Path) -> dict:
     return {c: [float(r[c]) if c in r else 0.0 for r in rows] for c in columns}
 
 
-def read_episodes(run_dir: Path) -> dict:
-    """episodes.csv as columns of floats."""
-    return _read_csv(Path(run_dir) / "episodes.csv", CSV_COLUMNS, run_dir)
+def until_step(columns: dict, until: int | None) -> dict:
+    """Only the rows logged at or before agent step ``until`` (all of them for None): a longer run
+    read at a shorter budget, as if it had stopped there (its seed's 300,000 steps of a 1M run)."""
+    if until is None:
+        return columns
+    keep = [s <= until for s in columns["agent_steps"]]
+    return {c: [v for v, k in zip(values, keep) if k] for c, values in columns.items()}
 
 
-def read_evaluations(run_dir: Path) -> dict:
-    """evaluations.csv (written with --eval-every) as columns of floats; CheckpointError without one."""
+def read_episodes(run_dir: Path, until: int | None = None) -> dict:
+    """episodes.csv as columns of floats (with ``until``, the episodes that ended by that agent step)."""
+    return until_step(_read_csv(Path(run_dir) / "episodes.csv", CSV_COLUMNS, run_dir), until)
+
+
+def read_evaluations(run_dir: Path, until: int | None = None) -> dict:
+    """evaluations.csv (written with --eval-every) as columns of floats (with ``until``, the
+    evaluations at or before that agent step); CheckpointError without one."""
     path = Path(run_dir) / "evaluations.csv"
     if not path.exists():
         raise CheckpointError(f"{path}: no such file (the run was trained without --eval-every?)")
-    return _read_csv(path, EVAL_COLUMNS, run_dir)
+    return until_step(_read_csv(path, EVAL_COLUMNS, run_dir), until)
 
 
 EVALUATIONS = "evaluate.json"

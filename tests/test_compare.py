@@ -295,6 +295,7 @@ def test_the_figure_names_the_settings_its_runs_share(tmp_path):
     ["--group-by", "colour"], ["--window", "0"], ["--resamples", "0"], ["--metric", "reward"],
     ["--plot", "out.txt"], ["MISSING"], ["EMPTY"], ["--every", "0"], ["--metric", "first_flag", "--every", "10"],
     ["--passed", "720,300"], ["--passed", "a"], ["--passed", "-5"], ["--passed", ""], ["--last", "0"],
+    ["--until", "0"], ["--until", "100", "--metric", "eval_win_rate"],
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, argv):
     run = wins_run(tmp_path / "run", [1])
@@ -365,3 +366,35 @@ def test_plot_evals_draws_the_mean_of_runs(tmp_path, capsys):
     assert c["mean_max_x"][0] == pytest.approx(600) and c["mean_max_x"][-1] == pytest.approx(900)
     assert plot_main([str(a), str(b), "--evals", "-o", str(tmp_path / "f.png")]) == 0
     assert (tmp_path / "f.png").stat().st_size > 10_000 and "1 greedy clear(s)" in capsys.readouterr().out
+
+
+def test_until_scores_longer_runs_as_if_they_had_stopped_there(tmp_path, capsys):
+    exp = tmp_path / "exp"
+    evals_run(exp / "ddqn-seed0", [(100, 0, 0.0, 500), (200, 0, 0.2, 900), (300, 1, 0.4, 1300), (400, 1, 0.6, 2000)])
+    evals_run(exp / "ddqn-seed1", [(100, 0, 0.1, 700), (200, 1, 0.3, 800)], seed=1, total_steps=200)
+    report = json.loads(run_main(capsys, exp, "--metric", "evals_win_rate", "--until", "250", "--json")[1])
+    assert report["groups"]["ddqn"]["scores"] == [pytest.approx(0.1), pytest.approx(0.2)]  # (0 + .2) / 2, (.1 + .3) / 2
+    # Seed 0's first clear (300) is past 250: censored at 250, not at its budget of 1,000; seed 1's at 200 counts.
+    report = json.loads(run_main(capsys, exp, "--metric", "first_greedy_clear", "--until", "250", "--json",
+                                 "--resamples", "100")[1])
+    assert report["groups"]["ddqn"]["scores"] == [250, 200] and report["groups"]["ddqn"]["censored"] == 1
+    # The training episodes too: from-start flags at 300 and 400 of a run read to 250 are not there.
+    run = wins_run(tmp_path / "wins", [0, 0, 1, 1])
+    assert json.loads(run_main(capsys, run, "--until", "250", "--json")[1])["groups"]["ddqn"]["scores"] == [0.0]
+    assert json.loads(run_main(capsys, run, "--json")[1])["groups"]["ddqn"]["scores"] == [0.5]
+    code, _, err = run_main(capsys, exp, "--metric", "evals_max_x", "--until", "50")
+    assert code == 1 and err.count("\n") == 1 and "by agent step 50" in err
+
+
+def test_plot_until_draws_the_evaluations_and_episodes_logged_by_then(tmp_path, capsys):
+    from jax_mario.analysis.cli import plot_main
+    from jax_mario.analysis.plot import evaluation_curves, figure1
+
+    a = evals_run(tmp_path / "a", [(100, 0, 0.0, 500), (200, 1, 0.5, 1000), (300, 1, 0.9, 3000)])
+    c = evaluation_curves([a], tmp_path / "e.png", resamples=200, until=200)["ddqn"]
+    assert (c["agent_steps"][0], c["agent_steps"][-1]) == (100, 200) and list(c["greedy_clears"]) == [200]
+    assert c["win_percent"][-1] == pytest.approx(50) and c["mean_max_x"][-1] == pytest.approx(1000)
+    run = wins_run(tmp_path / "wins", [0, 1, 1, 1])
+    assert figure1([run], tmp_path / "f.png", window=1, until=200)["ddqn"]["win_percent"].tolist() == [0, 100]
+    assert plot_main([str(a), "--evals", "--until", "200", "-o", str(tmp_path / "g.png")]) == 0
+    assert "to 200 agent steps" in capsys.readouterr().out

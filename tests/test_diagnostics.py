@@ -41,7 +41,7 @@ def test_death_map_until_counts_the_episodes_ended_by_then(corridor_run, tmp_pat
     assert summary["episodes"] == len(by_150) and summary["flags"] == sum(r["flag_get"] == "1" for r in by_150)
     assert plot_main(["--deaths", str(corridor_run), "--until", "150", "-o", str(tmp_path / "d3.png")]) == 0
     assert f"{len(by_150)} episodes from the level start" in capsys.readouterr().out
-    for argv in (["--until", "150"], ["--deaths", "--until", "0"]):
+    for argv in (["--trace", "--until", "150"], ["--deaths", "--until", "0"]):
         with pytest.raises(SystemExit) as e:
             plot_main([str(corridor_run), *argv])
         assert e.value.code == 2

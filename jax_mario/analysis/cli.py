@@ -30,8 +30,8 @@ def plot_main(argv: list[str] | None = None) -> int:
                       "bin/evaluate.py --trace FILE.csv")
     mode.add_argument("--evals", action="store_true", help="the evaluation curve: win rate and mean max x_pos of "
                       "the evaluations during training (--eval-every) against agent steps, a line per variant")
-    parser.add_argument("--until", type=int, metavar="STEPS", help="--deaths: only the episodes that ended by "
-                        "agent step STEPS (a longer run's death map at 300k, say)")
+    parser.add_argument("--until", type=int, metavar="STEPS", help="read the runs as if they had stopped at agent "
+                        "step STEPS: only the episodes and evaluations logged by then (a longer run at 300k, say)")
     args = parser.parse_args(argv)
     name = ("deaths" if args.deaths else "curves" if args.curves else "trace" if args.trace else
             "evals" if args.evals else "figure1")
@@ -40,8 +40,8 @@ def plot_main(argv: list[str] | None = None) -> int:
         parser.error("--window must be >= 1")
     if output.suffix.lower() not in (".png", ".pdf", ".svg"):
         parser.error(f"cannot write {output}: valid formats are .png, .pdf, .svg")
-    if args.until is not None and (not args.deaths or args.until < 1):
-        parser.error("--until needs --deaths and must be >= 1")
+    if args.until is not None and (args.trace or args.until < 1):
+        parser.error("--until must be >= 1 and reads run directories, not a --trace file")
     if name not in ("figure1", "evals") and len(args.paths) != 1:
         parser.error(f"--{name} takes one path")
 
@@ -50,14 +50,14 @@ def plot_main(argv: list[str] | None = None) -> int:
             from jax_mario.analysis.plot import figure1
 
             window = args.window or 500
-            for variant, c in figure1([Path(r) for r in args.paths], output, window).items():
+            for variant, c in figure1([Path(r) for r in args.paths], output, window, args.until).items():
                 print(f"{variant}: {c['runs']} run(s), {c['episodes']} episodes, last {window}: reward "
                       f"{c['reward'][-1]:.0f}, wins {c['win_percent'][-1]:.1f} % (episodes from the level start; "
                       f"{c['restarted_left_out']} restarted left out)")
         elif name == "evals":
             from jax_mario.analysis.plot import evaluation_curves
 
-            for variant, c in evaluation_curves([Path(r) for r in args.paths], output).items():
+            for variant, c in evaluation_curves([Path(r) for r in args.paths], output, until=args.until).items():
                 print(f"{variant}: {c['runs']} run(s) to {c['agent_steps'][-1]:,.0f} agent steps; last point: win "
                       f"{c['win_percent'][-1]:.0f} %, mean max x_pos {c['mean_max_x'][-1]:.0f}; "
                       f"{len(c['greedy_clears'])} greedy clear(s)")
@@ -81,7 +81,7 @@ def _diagnose(name: str, path: Path, output: Path, window: int | None, until: in
         summary = diagnostics.policy_trace(path, output)
         print(f"{summary['steps']} steps; share of actions: {summary['action_share']}")
     elif name == "curves":
-        last = diagnostics.training_curves(path, output, window or 50)
+        last = diagnostics.training_curves(path, output, window or 50, until)
         print("last moving averages: " + ", ".join(f"{k} {v:.4g}" for k, v in last.items()))
     else:
         from jax_mario.analysis.levelmap import cached_level_strip

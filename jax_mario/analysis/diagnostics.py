@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario.analysis.episode_stats import restarted_mask, select
+from jax_mario.analysis.episode_stats import restarted_mask
 from jax_mario.analysis.plot import trailing_mean
 from jax_mario.rundir import read_config, read_episodes
 
@@ -39,9 +39,7 @@ def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: i
     and ``restarted_flags``, since where they end says little about playing from the start.
     """
     plt = _pyplot()
-    ep = read_episodes(run_dir)
-    if until is not None:
-        ep = select(ep, np.asarray(ep["agent_steps"]) <= until)
+    ep = read_episodes(run_dir, until)
     all_end_x, restarted = np.asarray(ep["end_x_pos"]), restarted_mask(ep)
     all_flag = np.asarray(ep["flag_get"], bool)
     end_x, flag = all_end_x[~restarted], all_flag[~restarted]
@@ -81,13 +79,13 @@ def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: i
             "most_common_end_x": [(int(x_edges[i]), int(counts[i])) for i in top if counts[i]]}
 
 
-def training_curves(run_dir: Path, out: Path, window: int = 50) -> dict:
+def training_curves(run_dir: Path, out: Path, window: int = 50, until: int | None = None) -> dict:
     """Loss, mean |TD error|, mean Q, epsilon and max x_pos against agent steps (moving averages).
 
     Returns each panel's column and the last point of its moving average (NaN for a column with
     no finite value, such as the loss before the first update)."""
     plt = _pyplot()
-    ep = read_episodes(run_dir)
+    ep = read_episodes(run_dir, until)
     steps = np.asarray(ep["agent_steps"])
     panels = (("mean_loss", "Huber loss"), ("mean_abs_td", "mean |TD error|"), ("mean_q", "mean Q(s, a)"),
               ("max_x_pos", "max x_pos"), ("epsilon", "epsilon"))

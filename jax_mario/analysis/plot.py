@@ -30,7 +30,7 @@ def trailing_mean(x, window: int) -> np.ndarray:
     return (c[i] - c[lo]) / (i - lo)
 
 
-def figure1(run_dirs: list[Path], out: Path, window: int = 500) -> dict:
+def figure1(run_dirs: list[Path], out: Path, window: int = 500, until: int | None = None) -> dict:
     """Draw Figure 1 for ``run_dirs`` into ``out`` (PNG, PDF or SVG); return the plotted curves.
 
     Per variant: ``episodes`` (from the level start, of the shortest run), ``runs``, the
@@ -45,7 +45,7 @@ def figure1(run_dirs: list[Path], out: Path, window: int = 500) -> dict:
     groups: dict[str, list[dict]] = defaultdict(list)
     left_out: dict[str, int] = defaultdict(int)
     for d in run_dirs:
-        episodes, variant = read_episodes(d), read_config(d).variant
+        episodes, variant = read_episodes(d, until), read_config(d).variant
         left_out[variant] += int(restarted_mask(episodes).sum())
         groups[variant].append(from_start(episodes))
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
@@ -81,7 +81,8 @@ def figure1(run_dirs: list[Path], out: Path, window: int = 500) -> dict:
 PAPER_DDQN_WIN_PERCENT = 50  # section 5: its DDQN beat 1-1 about one time in two after 10,000 episodes
 
 
-def evaluation_curves(run_dirs: list[Path], out: Path, resamples: int = 10_000, seed: int = 0) -> dict:
+def evaluation_curves(run_dirs: list[Path], out: Path, resamples: int = 10_000, seed: int = 0,
+                      until: int | None = None) -> dict:
     """The evaluation curve (evaluations.csv, --eval-every) into ``out``: the win rate at the
     evaluation's epsilon and the mean max x_pos against agent steps, greedy clears marked; a line
     per variant, several runs as their mean with a 95 % bootstrap band (compare_figure.band). Beside
@@ -97,7 +98,7 @@ def evaluation_curves(run_dirs: list[Path], out: Path, resamples: int = 10_000, 
     groups: dict[str, list] = defaultdict(list)
     epsilons, mario = set(), True
     for d in run_dirs:
-        config, evals = read_config(d), read_evaluations(d)
+        config, evals = read_config(d), read_evaluations(d, until)
         epsilons.add(config.eval_epsilon)
         mario = mario and config.env == "mario"
         steps = np.asarray(evals["agent_steps"], float)

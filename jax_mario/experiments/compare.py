@@ -25,13 +25,13 @@ from jax_mario.analysis.episode_stats import by_steps, first_flag, from_start, p
 from jax_mario.analysis.eval_stats import evals_score
 from jax_mario.chunkstore import CheckpointError
 from jax_mario.cli import Parser, fail
+from jax_mario.experiments.compare_tables import FIRSTS, format_report, passed_table, window_table
 from jax_mario.config import Config
 from jax_mario.rundir import (checkpoint_meta, read_config, read_episodes, read_evaluation, read_evaluations,
                               read_preset)
 
 METRICS = ("win_rate", "max_x", "first_flag", "eval_win_rate", "eval_max_x", "evals_win_rate", "evals_max_x",
            "first_greedy_clear")
-FIRSTS = ("first_flag", "first_greedy_clear")  # times to an event, censored without one: fewer steps are better
 COLUMNS = {"win_rate": "flag_get", "max_x": "max_x_pos"}  # the episodes.csv column each training metric reads
 GROUP_FIELDS = tuple(f.name for f in dataclasses.fields(Config)) + ("preset",)
 FORMATS = (".png", ".pdf", ".svg")
@@ -152,50 +152,6 @@ def summarize(groups: dict, metric: str, window: int, resamples: int = 10_000, s
     return out
 
 
-def _fmt(value: float, metric: str) -> str:
-    return f"{value:.3f}" if metric.endswith("win_rate") else f"{value:.1f}" if metric.endswith("max_x") \
-        else f"{value:,.0f}"
-
-
-def _title(report: dict) -> str:
-    metric = report["metric"]
-    if metric == "first_flag":
-        return f"{metric}: agent steps to the first flag (censored: no flag, counted at the steps the run trained)"
-    if metric == "first_greedy_clear":
-        return (f"{metric}: agent steps to the first evaluation whose greedy episode reached the flag (censored: "
-                "none did, counted at the steps the run trained)")
-    if metric.startswith("evals_"):
-        return f"{metric}: mean over the last {report['last']} evaluations during training (evaluations.csv)"
-    if metric.startswith("eval_"):
-        return f"{metric}: evaluation after training at epsilon {report['epsilon']:g} (evaluate.json)"
-    return f"{metric} over the last {report['window']} training episodes"
-
-
-def format_report(report: dict) -> str:
-    """The report as a title line, a Markdown table and a line "P(X > Y) = p" per ordered pair."""
-    metric, flag = report["metric"], report["metric"] in FIRSTS
-    lines = [f"{_title(report)}; episodes from the level start only", "",
-             "| group | runs | mean | IQM | 95 % CI |" + (" censored |" if flag else "") + " scores |",
-             "|---|---:|---:|---:|---|" + ("---:|" if flag else "") + "---|"]
-    for name, g in report["groups"].items():
-        f = lambda v: _fmt(v, metric)  # noqa: E731
-        lines.append(f"| {name} | {g['runs']} | {f(g['mean'])} | {f(g['iqm'])} | [{f(g['ci'][0])}, {f(g['ci'][1])}] |"
-                     + (f" {g['censored']} |" if flag else "") + f" {', '.join(map(f, g['scores']))} |")
-    lines.append("")
-    lines += [f"P({k.replace('>', ' > ', 1)}) = {p:.2f}" for k, p in report["improvement"].items()]
-    return "\n".join(lines)
-
-
-def passed_table(shares: dict, xs: list, window: int) -> tuple[dict, list[str]]:
-    """Per group (``shares``: name -> episode_stats.passed of each run) the mean over its runs of
-    the share past each x_pos of ``xs``; and those as a Markdown table."""
-    means = {name: np.mean(runs, axis=0).tolist() for name, runs in sorted(shares.items())}
-    lines = [f"share of the last {window} from-start training episodes past each x_pos, mean over each "
-             "group's runs", "", "| group |" + "".join(f" past {x:,} |" for x in xs), "|---|" + "---:|" * len(xs)]
-    lines += [f"| {name} |" + "".join(f" {v:.2f} |" for v in m) for name, m in means.items()]
-    return {"window": window, "x_pos": list(xs), "groups": means}, lines
-
-
 def parse_positions(text: str) -> list[int]:
     """'300,720,1150' -> [300, 720, 1150]: x_pos values >= 0, increasing; ValueError otherwise."""
     try:
@@ -207,30 +163,20 @@ def parse_positions(text: str) -> list[int]:
     return xs
 
 
-def window_table(windows: dict, every: int, metric: str) -> tuple[dict, list[str]]:
-    """Per group (``windows``: name -> by_steps of each run) the mean over its runs of each window of
-    ``every`` agent steps, up to its shortest run's last window; and those as a Markdown table."""
-    means = {}
-    for name, runs in sorted(windows.items()):
-        y = np.stack([r[:min(map(len, runs))] for r in runs])
-        held = ~np.isnan(y)  # a window no run of the group ended an episode in is None, "-" in the table
-        means[name] = [float(np.nansum(col) / n) if n else None for col, n in zip(y.T, held.sum(0))]
-    width = max(map(len, means.values()))
-    lines = [f"{metric} per {every:,} agent steps, mean over each group's runs", "",
-             "| group |" + "".join(f" to {(k + 1) * every:,} |" for k in range(width)), "|---|" + "---:|" * width]
-    cell = lambda v: "-" if v is None else _fmt(v, metric)  # noqa: E731
-    lines += [f"| {name} |" + "".join(f" {cell(v)} |" for v in m) + " |" * (width - len(m))
-              for name, m in means.items()]
-    return {"every": every, "groups": means}, lines
-
-
 def _score(run_dir: Path, episodes: dict, args) -> tuple[float, bool]:
-    """One run's (score, censored) for ``args.metric``, from the file that metric reads."""
+    """One run's (score, censored) for ``args.metric``, from the file that metric reads; with
+    ``args.until``, from its logs up to that agent step, censored there at the latest."""
     if args.metric.startswith("eval_"):
         return eval_score(read_evaluation(run_dir, args.eval_epsilon), args.metric)
+    if not episodes["agent_steps"]:
+        raise ValueError("no training episodes" + (f" ended by agent step {args.until}" if args.until else ""))
+    steps = min(trained_steps(run_dir, episodes), args.until or np.inf)
     if args.metric.startswith("evals_") or args.metric == "first_greedy_clear":
-        return evals_score(read_evaluations(run_dir), args.metric, args.last, trained_steps(run_dir, episodes))
-    return run_score(episodes, args.metric, args.window, trained_steps(run_dir, episodes))
+        evals = read_evaluations(run_dir, args.until)
+        if args.until and not evals["agent_steps"]:
+            raise ValueError(f"no evaluation by agent step {args.until}")
+        return evals_score(evals, args.metric, args.last, steps)
+    return run_score(episodes, args.metric, args.window, steps)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -249,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
                         "steps of training (win_rate or max_x; from-start episodes ending in it)")
     parser.add_argument("--passed", metavar="X1,X2,...", help="also the share of the last W from-start "
                         "episodes whose max x_pos went past each X (where the win rate is lost)")
+    parser.add_argument("--until", type=int, metavar="STEPS", help="score the runs as if they had stopped at agent "
+                        "step STEPS (runs of several lengths at one budget; not the eval_ metrics, made after training)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", metavar="FILE", help="Figure 1 with a bootstrap band per group (.png/.pdf/.svg)")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
@@ -258,6 +206,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--window must be >= 1")
     if args.resamples < 1 or args.last < 1:
         parser.error("--resamples and --last must be >= 1")
+    if args.until is not None and (args.until < 1 or args.metric.startswith("eval_")):
+        parser.error("--until must be >= 1 and reads the logs of training: not the eval_ metrics (evaluate.json, "
+                     "made after it); use evals_win_rate or evals_max_x")
     if args.every is not None and (args.every < 1 or args.metric not in COLUMNS):
         parser.error("--every must be >= 1 and needs --metric win_rate or max_x")
     try:
@@ -273,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     groups, curves, windows, shares = {}, {}, {}, {}
     for d in run_dirs:
         try:
-            name, episodes = group_name(d, args.group_by), read_episodes(d)
+            name, episodes = group_name(d, args.group_by), read_episodes(d, args.until)
             score = _score(d, episodes, args)
         except CheckpointError as e:
             return fail(str(e))

@@ -25,6 +25,11 @@ job flag-seed2-300k $C $F/seed2-300k.json $F/seed2.log \
 # Issue 23: the ablation without the backward curriculum, then two levers for robustness.
 job demo-nobackward $C ~/runs/demo-nobackward/seed0.json ~/runs/demo-nobackward/seed0.log \
   bin/bench.py learn --preset demo --restarts none --seeds 0 --total-steps 100000 --run-root ~/runs/demo-nobackward --no-progress --json
+# Issue 23's demo preset on seeds 1 and 2 (seed 0's run is in results/demo), as the issue's bench command runs them.
+job demo-seed1 $C ~/runs/demo/seed1.json ~/runs/demo/seed1.log \
+  bin/bench.py learn --preset demo --seeds 1 --total-steps 100000 --keep-clears --run-root ~/runs/demo --no-progress --json
+job demo-seed2 $C ~/runs/demo/seed2.json ~/runs/demo/seed2.log \
+  bin/bench.py learn --preset demo --seeds 2 --total-steps 100000 --keep-clears --run-root ~/runs/demo --no-progress --json
 job demo-spread $C ~/runs/demo-spread/seed0.json ~/runs/demo-spread/seed0.log \
   bin/bench.py learn --preset demo --backward-spread 0.2 --seeds 0 --total-steps 100000 --run-root ~/runs/demo-spread --no-progress --json
 job demo-frontier $C ~/runs/demo-frontier/seed0.json ~/runs/demo-frontier/seed0.log \
