@@ -382,6 +382,7 @@ def test_until_scores_longer_runs_as_if_they_had_stopped_there(tmp_path, capsys)
     run = wins_run(tmp_path / "wins", [0, 0, 1, 1])
     assert json.loads(run_main(capsys, run, "--until", "250", "--json")[1])["groups"]["ddqn"]["scores"] == [0.0]
     assert json.loads(run_main(capsys, run, "--json")[1])["groups"]["ddqn"]["scores"] == [0.5]
+    assert "the runs read to agent step 250" in run_main(capsys, exp, "--metric", "evals_max_x", "--until", "250")[1]
     code, _, err = run_main(capsys, exp, "--metric", "evals_max_x", "--until", "50")
     assert code == 1 and err.count("\n") == 1 and "by agent step 50" in err
 

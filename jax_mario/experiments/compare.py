@@ -241,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
         report["epsilon"] = args.eval_epsilon
     if args.metric.startswith("evals_"):
         report["last"] = args.last
+    if args.until:
+        report["until"] = args.until
     if args.every:
         report["windows"], table = window_table(windows, args.every, args.metric)
         table = [""] + table

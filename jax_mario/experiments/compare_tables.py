@@ -29,7 +29,8 @@ def _title(report: dict) -> str:
 def format_report(report: dict) -> str:
     """The report as a title line, a Markdown table and a line "P(X > Y) = p" per ordered pair."""
     metric, flag = report["metric"], report["metric"] in FIRSTS
-    lines = [f"{_title(report)}; episodes from the level start only", "",
+    until = f"; the runs read to agent step {report['until']:,}" if report.get("until") else ""
+    lines = [f"{_title(report)}; episodes from the level start only{until}", "",
              "| group | runs | mean | IQM | 95 % CI |" + (" censored |" if flag else "") + " scores |",
              "|---|---:|---:|---:|---|" + ("---:|" if flag else "") + "---|"]
     for name, g in report["groups"].items():
