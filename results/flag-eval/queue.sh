@@ -34,4 +34,9 @@ job demo-spread $C ~/runs/demo-spread/seed0.json ~/runs/demo-spread/seed0.log \
   bin/bench.py learn --preset demo --backward-spread 0.2 --seeds 0 --total-steps 100000 --run-root ~/runs/demo-spread --no-progress --json
 job demo-frontier $C ~/runs/demo-frontier/seed0.json ~/runs/demo-frontier/seed0.log \
   bin/bench.py learn --preset demo --restarts frontier --restart-weights failures --seeds 0 --total-steps 100000 --run-root ~/runs/demo-frontier --no-progress --json
+# Issue 22, beyond its 300,000: seeds 1 and 2 continued, as seed 0 was, to when they first clear 1-1 greedily (seed 0: 380,000).
+job flag-seed1-600k $C $F/seed1-600k.json $F/seed1.log \
+  bin/bench.py learn --preset flag --seeds 1 --total-steps 600000 --keep-clears --run-root $F --no-progress --json
+job flag-seed2-600k $C $F/seed2-600k.json $F/seed2.log \
+  bin/bench.py learn --preset flag --seeds 2 --total-steps 600000 --keep-clears --run-root $F --no-progress --json
 echo "queue: all done"
