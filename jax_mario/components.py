@@ -4,6 +4,7 @@ benchmarks alike: its environment, its demonstration, its replay buffer and its 
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from jax_mario.config import Config
@@ -51,6 +52,15 @@ def make_demo(config: Config, cache_dir: Path, progress=print) -> Demo | None:
                          f"{max(demo.x_pos, default=0)} without reaching the flag")
     how = f"from the cache in {cache_dir}" if cached else f"found by search in {demo.search_seconds:.0f} s"
     progress(f"demonstration: {len(demo)} agent steps to the flag, {how}")
+    if config.demo_repairs:
+        from jax_mario.repairs import cached_repairs
+
+        # Like the demonstration, the expert's data and not the run's: one search for every seed.
+        repairs, cached = cached_repairs(cache_dir, demo, config.demo_repairs, progress=progress)
+        found = sum(r.flag for r in repairs)
+        how = "from the cache" if cached else f"searched in {sum(r.search_seconds for r in repairs):.0f} s"
+        progress(f"repairs: {found} of {len(repairs)} reach the flag after their wrong action, {how}")
+        demo = dataclasses.replace(demo, repairs=tuple(repairs))
     return demo
 
 
@@ -69,7 +79,7 @@ def make_replay(config: Config, obs_shape: tuple[int, ...], demo: Demo | None = 
         return buffer
     env = make_environment(config)
     try:
-        store = fill_store(env, demo.actions, config.seed + 1, config.n_step, config.gamma)
+        store = fill_store(env, demo.actions, config.seed + 1, config.n_step, config.gamma, demo.repairs)
     except ValueError as e:  # the run's pipeline (its stall truncation, say) does not replay it to the flag
         raise DemoError(f"--demo: {e}") from None
     finally:

@@ -115,6 +115,9 @@ class Config:
                                      "(DQfD: 1.0; 0 turns it off)")
     demo_pretrain: int = _opt(0, "with --demo: updates on demonstration samples alone before the first episode "
                               "(DQfD pre-trains)")
+    demo_repairs: int = _opt(0, "with --demo search: K repairs, each one wrong action at a step spread along the "
+                             "demonstration and the search's way from there to the flag, kept in its store "
+                             "(DAgger's expert corrections, jax_mario.repairs; cached beside the demonstration)")
     backward_first: int = _opt(10, "backward restarts: the first start, in agent steps before the demonstration's end")
     backward_stride: int = _opt(10, "backward restarts: agent steps the start moves back by")
     backward_rate: float = _opt(0.5, "backward restarts: the flag rate from the current start that moves it back")
@@ -176,6 +179,9 @@ class Config:
         _require("demo_margin", self.demo_margin >= 0, "must be >= 0")
         _require("demo_margin_weight", self.demo_margin_weight >= 0, "must be >= 0")
         _require("demo_pretrain", self.demo_pretrain >= 0, "must be >= 0")
+        _require("demo_repairs", self.demo_repairs >= 0, "must be >= 0")
+        _require("demo_repairs", self.demo_repairs == 0 or self.demo == "search",
+                 "repairs are searched: give --demo search too")
         _require("backward_rate", 0 < self.backward_rate <= 1, "must be in (0, 1]")
         _require("backward_spread", 0 <= self.backward_spread <= 1, "must be in [0, 1]")
         _require("restarts", self.restarts != "backward" or self.demo != "none",

@@ -65,8 +65,9 @@ def _expand(env, states: list, macros: list[tuple[int, int]]) -> list[list]:
 
 
 def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int = BEAM,
-           progress=None) -> tuple[list[int], bool]:
-    """A beam search over ``macros`` from the level start to the flag, or as far as it gets.
+           progress=None, start: list[int] | None = None) -> tuple[list[int], bool]:
+    """A beam search over ``macros`` from the level start (or from the state after the agent
+    actions ``start``, which the path returned begins with) to the flag, or as far as it gets.
 
     Returns the agent actions and whether they reach the flag. ``envs`` is one environment or
     several of the same level, which expand the beam's states in threads (nes-py releases the
@@ -76,7 +77,11 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
     """
     envs = envs if isinstance(envs, (list, tuple)) else [envs]
     _, info = envs[0].reset()
-    frontier = [(int(info["x_pos"]), envs[0].snapshot(), [])]
+    for a in start or ():
+        _, _, terminated, truncated, info = envs[0].step(int(a))
+        if terminated or truncated:  # the start itself ends the episode: at the flag, or no way on
+            return list(start), bool(info["flag_get"])
+    frontier = [(int(info["x_pos"]), envs[0].snapshot(), list(start or ()))]
     best = frontier[0]
     with ThreadPoolExecutor(max_workers=len(envs)) as pool:
         for depth in range(max_depth):
@@ -116,6 +121,7 @@ class Demo:
     rewards: list
     flag: bool
     search_seconds: float
+    repairs: tuple = ()  # jax_mario.repairs.Repair, with --demo-repairs (kept in a cache of their own)
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -175,5 +181,6 @@ def cached_demo(cache_dir: Path, world: int = 1, stage: int = 1, actions: str = 
     path.parent.mkdir(parents=True, exist_ok=True)
     from jax_mario.chunkstore import atomic_write
 
-    atomic_write(path, json.dumps({"format": FORMAT, **asdict(demo)}).encode())
+    kept = {k: v for k, v in asdict(demo).items() if k != "repairs"}  # repairs keep a cache of their own
+    atomic_write(path, json.dumps({"format": FORMAT, **kept}).encode())
     return demo, False

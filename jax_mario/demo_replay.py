@@ -26,24 +26,33 @@ def demo_count(batch_size: int, share: float) -> int:
     return int(round(share * batch_size))
 
 
-def fill_store(env, actions: list[int], seed: int, n_step: int, gamma: float) -> ReplayBuffer:
+def fill_store(env, actions: list[int], seed: int, n_step: int, gamma: float, repairs=()) -> ReplayBuffer:
     """Play the demonstration ``actions`` once from the level start through ``env`` (the run's own
-    pipeline) into a buffer that holds exactly its transitions, n-step like every other.
-    ValueError if its episode ends early or does not end at the flag."""
-    store = ReplayBuffer(len(actions), env.observation_space.shape, seed, n_step, gamma)
+    pipeline) into a buffer that holds exactly its transitions, n-step like every other, and of
+    each repair that reached the flag (jax_mario.repairs) the transitions after its wrong action.
+    ValueError if an episode ends early or does not end at the flag."""
+    paths = [(list(actions), 0)] + [(r.actions, r.shown_from) for r in repairs if r.flag]
+    store = ReplayBuffer(sum(len(a) - k for a, k in paths), env.observation_space.shape, seed, n_step, gamma)
+    for path, shown_from in paths:
+        _play_into(store, env, path, shown_from)
+    return store
+
+
+def _play_into(store: ReplayBuffer, env, actions: list[int], shown_from: int) -> None:
+    """Play ``actions`` from the level start; record the transitions from step ``shown_from`` on."""
     obs, _ = env.reset()
-    store.begin_episode(obs)
     flag = False
     for t, a in enumerate(actions):
+        if t == shown_from:
+            store.begin_episode(obs)
         obs, reward, terminated, truncated, info = env.step(int(a))
-        ended = terminated or truncated
-        if ended and t != len(actions) - 1:
+        if (terminated or truncated) and t != len(actions) - 1:
             raise ValueError(f"the demonstration's episode ended at its step {t + 1} of {len(actions)}")
-        store.record(int(a), float(reward), obs, terminated, truncated or t == len(actions) - 1)
+        if t >= shown_from:
+            store.record(int(a), float(reward), obs, terminated, truncated or t == len(actions) - 1)
         flag = bool(info["flag_get"])
     if not flag:
         raise ValueError(f"the demonstration's {len(actions)} actions do not reach the flag through this pipeline")
-    return store
 
 
 class DemoReplay:
