@@ -154,6 +154,15 @@ def test_a_demonstrations_search_time_is_added_to_the_first_greedy_clear(tmp_pat
     assert demo_figures(config, run_dir, {"first_greedy_clear": None})["first_greedy_clear_minutes_with_search"] is None
     assert demo_figures(Config(), run_dir, during) is None  # no demonstration
     assert demo_figures(config, tmp_path / "elsewhere" / "x", during) is None  # none searched there
+    # With repairs (--demo-repairs), their searches' time is added too, from their cache beside the demonstration.
+    from jax_mario.repairs import FORMAT, Repair, repairs_path
+
+    made = [Repair(100, 0, list(demo.actions), True, 90.0), Repair(200, 1, list(demo.actions[:201]), False, 30.0)]
+    repairs_path(cache.parent, demo, 2).write_text(json.dumps(
+        {"format": FORMAT, "demo": list(demo.actions), "seed": 0, "repairs": [r.__dict__ for r in made]}))
+    figures = demo_figures(config.replace(demo_repairs=2), run_dir, during)
+    assert (figures["repairs"], figures["repairs_at_flag"], figures["repair_minutes"]) == (2, 1, 2.0)
+    assert figures["first_greedy_clear_minutes_with_search"] == round(12.5 + demo.search_seconds / 60 + 2.0, 2)
 
 
 def test_a_run_without_evaluations_reports_none(capsys, tmp_path):

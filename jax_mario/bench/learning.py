@@ -176,8 +176,9 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
 
 
 def demo_figures(config: Config, run_dir: Path, during: dict | None) -> dict | None:
-    """A run with ``--demo search``: its demonstration's length and search time, and the first greedy
-    clear's wall minutes with the search's added (the issue's clock starts before the search)."""
+    """A run with ``--demo search``: its demonstration's length and search time (with its repairs',
+    ``--demo-repairs``), and the first greedy clear's wall minutes with the searches' added (the
+    issue's clock starts before the search)."""
     if config.demo != "search" or config.env == "corridor":
         return None
     from jax_mario.components import demo_cache
@@ -188,8 +189,17 @@ def demo_figures(config: Config, run_dir: Path, during: dict | None) -> dict | N
     if demo is None:
         return None
     search = demo.search_seconds / 60
+    figures = {"agent_steps": len(demo), "search_minutes": round(search, 2)}
+    if config.demo_repairs:
+        from jax_mario.repairs import read_cached, repairs_path
+
+        repairs = read_cached(repairs_path(demo_cache(run_dir), demo, config.demo_repairs), demo, 0) or []
+        minutes = sum(r.search_seconds for r in repairs) / 60
+        figures.update(repairs=len(repairs), repairs_at_flag=sum(r.flag for r in repairs),
+                       repair_minutes=round(minutes, 2))
+        search += minutes
     clear = during and during["first_greedy_clear"]
-    return {"agent_steps": len(demo), "search_minutes": round(search, 2),
+    return {**figures,
             "first_greedy_clear_minutes_with_search": round(clear["minutes"] + search, 2) if clear else None}
 
 
