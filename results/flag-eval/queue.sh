@@ -22,8 +22,8 @@ job flag-seed1-300k $C $F/seed1-300k.json $F/seed1.log \
   bin/bench.py learn --preset flag --seeds 1 --total-steps 300000 --keep-clears --run-root $F --no-progress --json
 job flag-seed2-300k $C $F/seed2-300k.json $F/seed2.log \
   bin/bench.py learn --preset flag --seeds 2 --total-steps 300000 --keep-clears --run-root $F --no-progress --json
-# Issue 23's lever against a learned timing: the search's repairs of one wrong action (--demo-repairs, code b7a4a20).
-job demo-repairs ~/runs/code-b7a4a20 ~/runs/demo-repairs/seed0.json ~/runs/demo-repairs/seed0.log \
+# Issue 23's lever against a learned timing: the search's repairs of one wrong action (--demo-repairs, code 6cfd2af).
+job demo-repairs ~/runs/code-6cfd2af ~/runs/demo-repairs/seed0.json ~/runs/demo-repairs/seed0.log \
   bin/bench.py learn --preset demo --demo-repairs 8 --seeds 0 --total-steps 100000 --keep-clears --run-root ~/runs/demo-repairs --no-progress --json
 # Issue 23: the ablation without the backward curriculum, then two levers for robustness.
 job demo-nobackward $C ~/runs/demo-nobackward/seed0.json ~/runs/demo-nobackward/seed0.log \
