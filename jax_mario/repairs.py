@@ -71,13 +71,13 @@ def find_repairs(demo: Demo, points: list[int], seed: int, beam: int = 24, max_d
     rng = np.random.default_rng(seed)
     envs = [make_env(demo.world, demo.stage, demo.actions_set, demo.reward, demo.frame_skip)
             for _ in range(os.cpu_count() or 1)]
-    n_actions = envs[0].action_space.n
+    n_actions, macros = envs[0].action_space.n, macros_for(demo.actions_set)
     repairs = []
     try:
         for at in points:
             wrong = wrong_action(int(demo.actions[at]), n_actions, rng)
             start = time.perf_counter()
-            path, flag = search(envs, macros_for(demo.actions_set), max_depth, beam,
+            path, flag = search(envs, macros, max_depth, beam,
                                 start=list(demo.actions[:at]) + [wrong])
             repairs.append(Repair(at, wrong, path, flag, round(time.perf_counter() - start, 3)))
             if progress is not None:
