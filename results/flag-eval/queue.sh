@@ -16,16 +16,8 @@ job() {  # job NAME CODE_DIR JSON LOG COMMAND...
   if [ $rc -eq 0 ] && [ -s "$json.part" ]; then mv "$json.part" "$json"; echo "$(date -u +%FT%H:%M) $name: done"; return 0; fi
   echo "$(date -u +%FT%H:%M) $name: stopped rc=$rc"; exit 1
 }
-C=~/runs/code-424713d  # (issue 23 after demo-repairs: seeds 1 and 2 of the demo preset first, then the ablations)  # machine lost 2026-12-18: seeds 1, 2 anew, every greedy clear kept (--keep-clears)
+C=~/runs/code-42018ce  # machine lost again 2026-12-18 (~/runs gone): demo seed 2 anew, then the ablations
 F=~/runs/flag-eval
-job flag-seed1-300k $C $F/seed1-300k.json $F/seed1.log \
-  bin/bench.py learn --preset flag --seeds 1 --total-steps 300000 --keep-clears --run-root $F --no-progress --json
-job flag-seed2-300k $C $F/seed2-300k.json $F/seed2.log \
-  bin/bench.py learn --preset flag --seeds 2 --total-steps 300000 --keep-clears --run-root $F --no-progress --json
-job demo-repairs ~/runs/code-6cfd2af ~/runs/demo-repairs/seed0.json ~/runs/demo-repairs/seed0.log \
-  bin/bench.py learn --preset demo --demo-repairs 8 --seeds 0 --total-steps 100000 --keep-clears --run-root ~/runs/demo-repairs --no-progress --json
-job demo-seed1 $C ~/runs/demo/seed1.json ~/runs/demo/seed1.log \
-  bin/bench.py learn --preset demo --seeds 1 --total-steps 100000 --keep-clears --run-root ~/runs/demo --no-progress --json
 job demo-seed2 $C ~/runs/demo/seed2.json ~/runs/demo/seed2.log \
   bin/bench.py learn --preset demo --seeds 2 --total-steps 100000 --keep-clears --run-root ~/runs/demo --no-progress --json
 job demo-nobackward $C ~/runs/demo-nobackward/seed0.json ~/runs/demo-nobackward/seed0.log \
@@ -34,8 +26,4 @@ job demo-spread $C ~/runs/demo-spread/seed0.json ~/runs/demo-spread/seed0.log \
   bin/bench.py learn --preset demo --backward-spread 0.2 --seeds 0 --total-steps 100000 --run-root ~/runs/demo-spread --no-progress --json
 job demo-frontier $C ~/runs/demo-frontier/seed0.json ~/runs/demo-frontier/seed0.log \
   bin/bench.py learn --preset demo --restarts frontier --restart-weights failures --seeds 0 --total-steps 100000 --run-root ~/runs/demo-frontier --no-progress --json
-job flag-seed1-600k $C $F/seed1-600k.json $F/seed1.log \
-  bin/bench.py learn --preset flag --seeds 1 --total-steps 600000 --keep-clears --run-root $F --no-progress --json
-job flag-seed2-600k $C $F/seed2-600k.json $F/seed2.log \
-  bin/bench.py learn --preset flag --seeds 2 --total-steps 600000 --keep-clears --run-root $F --no-progress --json
 echo "queue: all done"
