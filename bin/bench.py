@@ -3,7 +3,7 @@
 
 import sys
 
-from jax_mario.bench.cli import main
+from jax_mario.cli.bench import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -3,7 +3,7 @@
 
 import sys
 
-from jax_mario.analysis.cli import plot_main
+from jax_mario.cli.plot import plot_main
 
 if __name__ == "__main__":
     sys.exit(plot_main())

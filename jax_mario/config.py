@@ -11,11 +11,11 @@ import dataclasses
 import json
 from dataclasses import dataclass
 
-from jax_mario.actions import ACTION_SETS
-from jax_mario.actors import KINDS as ACTOR_KINDS
-from jax_mario.env import REWARDS, STAGES, WORLDS
-from jax_mario.restarts import KINDS as RESTARTS, WEIGHTS as RESTART_WEIGHTS
-from jax_mario.schedules import SCHEDULES
+from jax_mario.envs.actions import ACTION_SETS
+from jax_mario.envs.actors import KINDS as ACTOR_KINDS
+from jax_mario.envs.mario import REWARDS, STAGES, WORLDS
+from jax_mario.starts.frontier import KINDS as RESTARTS, WEIGHTS as RESTART_WEIGHTS
+from jax_mario.learner.schedules import SCHEDULES
 from jax_mario.variants import VARIANTS
 
 ENVIRONMENTS = ("mario", "corridor")
@@ -72,7 +72,7 @@ class Config:
     epsilon_steps: int = _opt(100_000, "agent steps of the linear schedule")
     train_sticky: float = _opt(0.0, "sticky actions in training (Machado et al. 2018, at the agent step): with "
                                "this probability an environment repeats its previous action instead of the chosen "
-                               "one, which the replay keeps (jax_mario.sticky); evaluation stays deterministic")
+                               "one, which the replay keeps (jax_mario.envs.sticky); evaluation stays deterministic")
     # -- replay ----------------------------------------------------------------------------------
     buffer_size: int = _opt(30_000, "replay capacity in transitions (30,000 take 1.7 GB as stacks)")
     replay: str = _opt("auto", "stacks: state and next state stored whole (the paper); frames: each frame "
@@ -107,7 +107,7 @@ class Config:
                               "cell is drawn for it")
     # -- a demonstration (Go-Explore's second phase, DQfD): off by default ------------------------
     demo: str = _opt("none", "none, or search: a path from the level start to the flag found by a beam search on "
-                     "the run's own environment (jax_mario.demo; cached beside the run directory), replayed at "
+                     "the run's own environment (jax_mario.demo.search; cached beside the run directory), replayed at "
                      "--demo-share of every batch", DEMOS)
     demo_share: float = _opt(0.25, "with --demo: the share of every batch drawn from the demonstration's store")
     demo_margin: float = _opt(0.8, "with --demo: the large-margin loss's margin l (DQfD: 0.8)")
@@ -117,7 +117,7 @@ class Config:
                               "(DQfD pre-trains)")
     demo_repairs: int = _opt(0, "with --demo search: K repairs, each one wrong action at a step spread along the "
                              "demonstration and the search's way from there to the flag, kept in its store "
-                             "(DAgger's expert corrections, jax_mario.repairs; cached beside the demonstration)")
+                             "(DAgger's expert corrections, jax_mario.demo.repairs; cached beside the demonstration)")
     backward_first: int = _opt(10, "backward restarts: the first start, in agent steps before the demonstration's end")
     backward_stride: int = _opt(10, "backward restarts: agent steps the start moves back by")
     backward_rate: float = _opt(0.5, "backward restarts: the flag rate from the current start that moves it back")

@@ -37,7 +37,7 @@ PRESETS: dict[str, dict] = {
 # A demonstration changes the problem: its results keep rows of their own.
 PRESETS["demo"] = {
     **{k: v for k, v in PRESETS["flag"].items() if k not in ("restarts", "restart_weights")},
-    "demo": "search",              # the beam search's path from the level start to the flag (jax_mario.demo)
+    "demo": "search",              # the beam search's path from the level start to the flag (jax_mario.demo.search)
     "demo_pretrain": 2000,         # DQfD pre-trains on the demonstration alone: greedy follows it from the start
     "restarts": "backward",        # start near the path's end, move back as the flag is reached from there
     "backward_stride": 20,         # 15 moves over the 304-step path instead of 30: the budget is 100k steps

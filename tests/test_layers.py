@@ -30,8 +30,8 @@ ALLOWED = {
     "bench": {"core", "analysis", "bench"},
     "experiments": {"core", "analysis", "experiments"},
 }
-PURE_MATH = {"jax_mario.batch", "jax_mario.networks", "jax_mario.learner", "jax_mario.exploration",
-             "jax_mario.schedules", "jax_mario.variants"}
+PURE_MATH = {"jax_mario.replay.batch", "jax_mario.learner.networks", "jax_mario.learner.updates", "jax_mario.learner.policy",
+             "jax_mario.learner.schedules", "jax_mario.variants"}
 
 
 def module_name(path: Path) -> str:
@@ -40,7 +40,7 @@ def module_name(path: Path) -> str:
 
 
 def layer(module: str) -> str:
-    """``jax_mario.bench.cli`` -> bench; ``jax_mario.env``, ``jax_mario`` -> core."""
+    """``jax_mario.cli.bench`` -> bench; ``jax_mario.envs.mario``, ``jax_mario`` -> core."""
     parts = module.split(".")
     return parts[1] if len(parts) > 1 and (PACKAGE / parts[1]).is_dir() else "core"
 
@@ -122,18 +122,18 @@ def test_bin_scripts_are_thin():
 def test_the_checker_sees_an_upward_import():
     """The rules above bite: a core module importing the analysis layer, inside a function, is caught."""
     bad = "def f():\n    from jax_mario.analysis.plot import figure1\n    from jax_mario import rundir\n"
-    found = [(target, layer(target)) for _, target, _ in imports(bad, "jax_mario.train")]
-    assert found == [("jax_mario.analysis.plot", "analysis"), ("jax_mario.rundir", "core")]
-    assert "analysis" not in ALLOWED[layer("jax_mario.train")]
-    relative = list(imports("from ..analysis import plot\nfrom . import runs\n", "jax_mario.bench.cli"))
+    found = [(target, layer(target)) for _, target, _ in imports(bad, "jax_mario.training.trainer")]
+    assert found == [("jax_mario.analysis.plot", "analysis"), ("jax_mario.storage.rundir", "core")]
+    assert "analysis" not in ALLOWED[layer("jax_mario.training.trainer")]
+    relative = list(imports("from ..analysis import plot\nfrom . import runs\n", "jax_mario.cli.bench"))
     assert [t for _, t, _ in relative] == ["jax_mario.analysis.plot", "jax_mario.bench.runs"]
 
 
 def test_importing_the_learner_loads_neither_the_game_nor_the_config():
     """A fresh interpreter: the pure math brings JAX and Flax, and nothing of the emulator or the loop."""
-    code = ("import sys, jax_mario.learner, jax_mario.exploration\n"
+    code = ("import sys, jax_mario.learner.updates, jax_mario.learner.policy\n"
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('nes_py', 'gym_super_mario_bros', 'cv2')"
-            " or m in ('jax_mario.env', 'jax_mario.config', 'jax_mario.train')))")
+            " or m in ('jax_mario.envs.mario', 'jax_mario.config', 'jax_mario.training.trainer')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 

@@ -16,7 +16,7 @@ from jax_mario.analysis.episode_stats import from_start
 from jax_mario.analysis.plot import trailing_mean
 from jax_mario.config import Config
 from jax_mario.presets import apply_preset
-from jax_mario.rundir import read_config, read_preset
+from jax_mario.storage.rundir import read_config, read_preset
 
 GRID_POINTS = 200
 

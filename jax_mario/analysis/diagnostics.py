@@ -16,7 +16,7 @@ import numpy as np
 
 from jax_mario.analysis.episode_stats import restarted_mask
 from jax_mario.analysis.plot import trailing_mean
-from jax_mario.rundir import read_config, read_episodes
+from jax_mario.storage.rundir import read_config, read_episodes
 
 
 def _pyplot():

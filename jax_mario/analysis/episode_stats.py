@@ -6,7 +6,7 @@ about playing the level: every win rate and first flag the project reports count
 episodes that began at the level start (``restarted`` = 0). Logs written before restarts
 existed read as all from the start (rundir.read_episodes fills the column with 0).
 
-The functions take the columns :func:`jax_mario.rundir.read_episodes` returns.
+The functions take the columns :func:`jax_mario.storage.rundir.read_episodes` returns.
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
-"""Statistics of a run's evaluations.csv (evaluation during training, jax_mario.evaluation).
+"""Statistics of a run's evaluations.csv (evaluation during training, jax_mario.training.evaluation).
 
 What a user asks first, "how long until it clears 1-1?", read from the evaluation curve rather
 than from training episodes: the first evaluation whose greedy episode reached the flag, the
 first whose win rate at epsilon 0.02 reached a level (the paper's DDQN: about 50 %, section 5),
 and the mean of the last few evaluations, which one lucky snapshot does not make. The functions
-take the columns :func:`jax_mario.rundir.read_evaluations` returns; no JAX here.
+take the columns :func:`jax_mario.storage.rundir.read_evaluations` returns; no JAX here.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 No level map ships with the game's package, and none may be downloaded, so we make
 one: the demonstration's beam search over macro-actions on the deterministic emulator
-with save states (jax_mario.demo.search) plays the level to its end, and replaying the
+with save states (jax_mario.demo.search.search) plays the level to its end, and replaying the
 path it found, every screen is pasted at its camera position into one strip. Screens
 advance with Mario, so the strip shows the level as a player sees it, Mario included.
 """
@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario.demo import macros_for, search
-from jax_mario.env import make_env
+from jax_mario.demo.search import macros_for, search
+from jax_mario.envs.mario import make_env
 
 SCREEN_WIDTH = 256
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from jax_mario.analysis.episode_stats import from_start, restarted_mask
-from jax_mario.rundir import read_config, read_episodes, read_evaluations
+from jax_mario.storage.rundir import read_config, read_episodes, read_evaluations
 
 
 def trailing_mean(x, window: int) -> np.ndarray:

@@ -19,7 +19,7 @@ import numpy as np
 
 def _filled_stacks(capacity: int, pool: np.ndarray, length: int = 200):
     """A full ReplayBuffer of ``capacity`` transitions of the ``pool``'s stacks, in episodes of ``length``."""
-    from jax_mario.replay import ReplayBuffer
+    from jax_mario.replay.buffer import ReplayBuffer
 
     buf, following = ReplayBuffer(capacity, pool.shape[1:], 0), np.roll(pool, -1, axis=0)
     for start in range(0, capacity, len(pool)):  # in slices of the pool: no temporary of the whole
@@ -50,7 +50,7 @@ def _files(folder: Path) -> dict[Path, int]:
 
 def _timed_save(run_dir: Path, step: int, learner, buf) -> tuple[float, int]:
     """Seconds of one save_checkpoint and the bytes of the files it created."""
-    from jax_mario.checkpoint import save_checkpoint
+    from jax_mario.storage.checkpoint import save_checkpoint
 
     before = _files(run_dir) if run_dir.exists() else {}
     start = time.perf_counter()
@@ -67,10 +67,10 @@ def bench_checkpoint(buffer_size: int = 1_000_000, replay: str = "frames", new_s
     from flax import serialization
 
     from jax_mario.bench.throughput import filled_frames
-    from jax_mario.checkpoint import forget
-    from jax_mario.frame_replay import frame_transition_bytes
-    from jax_mario.learner import create_state
-    from jax_mario.replay import transition_bytes
+    from jax_mario.storage.checkpoint import forget
+    from jax_mario.replay.frames import frame_transition_bytes
+    from jax_mario.learner.updates import create_state
+    from jax_mario.replay.buffer import transition_bytes
 
     shape = (4, 84, 84)
     pool = np.random.default_rng(0).integers(0, 256, (64, *shape), dtype=np.uint8)

@@ -4,7 +4,7 @@ demonstration, against the fixed share it trained with (issue 23).
 DQfD (Hester et al. 2018, section 3.1) keeps the demonstration in one prioritized replay with the
 agent's own transitions, p_i = |delta_i| + eps, with a larger eps for demonstration transitions
 (eps_d = 1.0 against eps_a = 0.001): a bonus, not a quota. This project draws a fixed share of
-every batch from the demonstration instead (``--demo-share``, jax_mario.demo_replay). Which one
+every batch from the demonstration instead (``--demo-share``, jax_mario.replay.demonstration). Which one
 a run needs is measured here, at a run's checkpoint: the agent's priorities are its sum tree's
 leaves (p_a^alpha, as prioritized replay left them), the demonstration's are its |delta| under the
 checkpoint's params plus the bonus, and DQfD's rule would draw the demonstration with probability
@@ -19,9 +19,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jax_mario import checkpoint, rundir
-from jax_mario.components import demo_cache, make_demo, make_environment, make_replay
-from jax_mario.learner import update
+from jax_mario.storage import checkpoint, rundir
+from jax_mario.training.build import demo_cache, make_demo, make_environment, make_replay
+from jax_mario.learner.updates import update
 
 DQFD_DEMO_BONUS = 1.0  # eps_d of Hester et al. (2018), whose agent transitions get eps_a = 0.001
 
@@ -37,7 +37,7 @@ def measure(run_dir: Path, bonus: float = DQFD_DEMO_BONUS) -> dict:
     """At ``run_dir``'s newest checkpoint: the fixed share it trained with, the share DQfD's bonus
     would give its demonstration, and the |TD errors| behind them. ValueError for a run without a
     demonstration or without prioritized replay (there is no agent priority to compare with)."""
-    from jax_mario.train import make_learner
+    from jax_mario.training.trainer import make_learner
 
     config = rundir.read_config(run_dir)
     if config.demo == "none" or config.priority == "none":

@@ -1,9 +1,9 @@
 """bench.py env: the emulator pipeline's frames/s against the raw emulator's, on the same frames.
 
-The pipeline (frame skip, max-pool, grayscale, resize, stack, the paper's reward: jax_mario.env)
+The pipeline (frame skip, max-pool, grayscale, resize, stack, the paper's reward: jax_mario.envs.mario)
 plays a seeded random action sequence; the bare emulator then replays exactly the frames it
 emulated, and the stock Gymnasium wrapper stack people build for Mario plays the same actions, as
-a second reference (see jax_mario.bench.cli for how the rounds are run and the best one kept).
+a second reference (see jax_mario.cli.bench for how the rounds are run and the best one kept).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from jax_mario.env import make_env
+from jax_mario.envs.mario import make_env
 
 
 def _record_pipeline(env, actions: np.ndarray) -> tuple[float, list[tuple[int, int, bool]]]:
@@ -52,7 +52,7 @@ def _stock_stack(world: int, stage: int, frame_skip: int):
     )
     from nes_py.wrappers import JoypadSpace
 
-    from jax_mario.actions import ACTION_SETS
+    from jax_mario.envs.actions import ACTION_SETS
 
     env = gym_super_mario_bros.make(f"SuperMarioBros-{world}-{stage}-v0")
     env = JoypadSpace(env, [list(b) for b in ACTION_SETS["paper"]])

@@ -1,6 +1,6 @@
 """The learning benchmark: train on 1-1 for one or more seeds, then each trained policy against random.
 
-``python bin/bench.py learn`` (see jax_mario.bench.cli for the CLI). Without ``--preset`` the
+``python bin/bench.py learn`` (see jax_mario.cli.bench for the CLI). Without ``--preset`` the
 settings it changes from the paper's are :data:`LEARN_SETTINGS` (each a train.py flag);
 with one, the preset's (jax_mario.presets). Every seed's run has its own directory and
 is continued or skipped when the command is run again (jax_mario.bench.runs).
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario import rundir
+from jax_mario.storage import rundir
 from jax_mario.analysis import episode_stats, eval_stats
 from jax_mario.bench.runs import LearnError, SeedRun, plan_run, seed_run_dir
 from jax_mario.config import Config, config_differences
@@ -69,10 +69,10 @@ def plan_seeds(preset: str | None, total_steps: int, overrides: dict, seeds: lis
 
 def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: bool = True) -> bool:
     """Train (or continue) one seed's run to its budget; False when a signal stopped it first."""
-    from jax_mario.actors import ActorError
-    from jax_mario.checkpoint import CheckpointError
-    from jax_mario.demo import DemoError
-    from jax_mario.train import Trainer
+    from jax_mario.envs.actors import ActorError
+    from jax_mario.storage.checkpoint import CheckpointError
+    from jax_mario.demo.search import DemoError
+    from jax_mario.training.trainer import Trainer
 
     total = run.config.total_steps
     if run.status == "done":
@@ -100,10 +100,10 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
     greedy episode and ``episodes`` at ``epsilon`` of the last params and of the best snapshot (if any),
     and ``episodes`` of the random policy; with ``sticky`` > 0, the best snapshot's (else the last
     params') again under sticky actions (Machado et al. 2018): one that memorised a path fails there."""
-    from jax_mario.checkpoint import CheckpointError, load_params
-    from jax_mario.evaluate import Recorder, evaluate
-    from jax_mario.evaluation import BEST, Players, read_best
-    from jax_mario.components import make_environment
+    from jax_mario.storage.checkpoint import CheckpointError, load_params
+    from jax_mario.playback.episodes import Recorder, evaluate
+    from jax_mario.training.evaluation import BEST, Players, read_best
+    from jax_mario.training.build import make_environment
 
     config = run.config
     with contextlib.ExitStack() as emulators:  # closed at the end: a bench of many seeds does not pile them up
@@ -181,8 +181,8 @@ def demo_figures(config: Config, run_dir: Path, during: dict | None) -> dict | N
     issue's clock starts before the search)."""
     if config.demo != "search" or config.env == "corridor":
         return None
-    from jax_mario.components import demo_cache
-    from jax_mario.demo import cache_path, read_demo
+    from jax_mario.training.build import demo_cache
+    from jax_mario.demo.search import cache_path, read_demo
 
     demo = read_demo(cache_path(demo_cache(run_dir), config.world, config.stage, config.actions, config.frame_skip,
                                 config.reward))
@@ -191,7 +191,7 @@ def demo_figures(config: Config, run_dir: Path, during: dict | None) -> dict | N
     search = demo.search_seconds / 60
     figures = {"agent_steps": len(demo), "search_minutes": round(search, 2)}
     if config.demo_repairs:
-        from jax_mario.repairs import read_cached, repairs_path
+        from jax_mario.demo.repairs import read_cached, repairs_path
 
         repairs = read_cached(repairs_path(demo_cache(run_dir), demo, config.demo_repairs), demo) or []
         minutes = sum(r.search_seconds for r in repairs) / 60
@@ -205,7 +205,7 @@ def demo_figures(config: Config, run_dir: Path, during: dict | None) -> dict | N
 
 def _one(row: dict) -> dict:
     """One episode's row as an evaluation's summary."""
-    from jax_mario.evaluate import summarize
+    from jax_mario.playback.episodes import summarize
 
     return summarize([row])
 

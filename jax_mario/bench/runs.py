@@ -11,8 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from jax_mario import rundir
-from jax_mario.chunkstore import CheckpointError
+from jax_mario.storage import rundir
+from jax_mario.storage.chunkstore import CheckpointError
 from jax_mario.config import Config, config_differences
 
 # Not part of what a run is: where it lives, and its budget, which a resume may raise (as train.py --resume).

@@ -1,6 +1,6 @@
 """Throughput benchmarks: the learner's updates/s and parallel actors' agent steps/s.
 
-Each figure comes with a reference measured in the same run (see jax_mario.bench.cli).
+Each figure comes with a reference measured in the same run (see jax_mario.cli.bench).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ def _time_per_call(fn, calls: int) -> float:
 def filled_frames(capacity: int, pool: np.ndarray, length: int = 200):
     """A full FrameReplayBuffer of ``capacity`` transitions in episodes of ``length`` steps, its arrays
     written as ``record`` would write them but vectorised (a million records take a minute)."""
-    from jax_mario.frame_replay import FrameReplayBuffer
+    from jax_mario.replay.frames import FrameReplayBuffer
 
     buf = FrameReplayBuffer(capacity, pool.shape[1:], 0)
     t = np.arange(capacity)
@@ -65,11 +65,11 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_
     K separate calls; each figure next to its reference."""
     import jax
 
-    from jax_mario.frame_replay import FrameReplayBuffer
-    from jax_mario.batch import stack
-    from jax_mario.learner import create_state, update, update_many
-    from jax_mario.priority import PrioritizedReplay
-    from jax_mario.replay import ReplayBuffer
+    from jax_mario.replay.frames import FrameReplayBuffer
+    from jax_mario.replay.batch import stack
+    from jax_mario.learner.updates import create_state, update, update_many
+    from jax_mario.replay.prioritized import PrioritizedReplay
+    from jax_mario.replay.buffer import ReplayBuffer
 
     rng = np.random.default_rng(0)
     pool = rng.integers(0, 256, (64, 4, 84, 84), dtype=np.uint8)
@@ -162,10 +162,10 @@ def bench_actors(n: int = 2, steps: int = 600, progress=print) -> dict:
     with batched epsilon-greedy action selection through the paper's CNN on every step."""
     import jax
 
-    from jax_mario.actors import KINDS, make_actors
-    from jax_mario.env import make_env
-    from jax_mario.exploration import make_stepped_policy
-    from jax_mario.networks import init_params, q_network
+    from jax_mario.envs.actors import KINDS, make_actors
+    from jax_mario.envs.mario import make_env
+    from jax_mario.learner.policy import make_stepped_policy
+    from jax_mario.learner.networks import init_params, q_network
 
     act = make_stepped_policy(q_network(5).apply)
     params = init_params(jax.random.key(0), 5)
@@ -227,11 +227,11 @@ def bench_train(n: int = 1, kind: str = "threads", train_every: int = 1, steps: 
 
     import jax
 
-    from jax_mario.actors import make_actors
+    from jax_mario.envs.actors import make_actors
     from jax_mario.config import Config
-    from jax_mario.learner import update
-    from jax_mario.components import make_environment
-    from jax_mario.train import Trainer
+    from jax_mario.learner.updates import update
+    from jax_mario.training.build import make_environment
+    from jax_mario.training.trainer import Trainer
 
     loops = ("overlapped", "sequential")
     config = Config(num_envs=n, actors=kind, train_every=train_every, buffer_size=5000, learning_starts=64,

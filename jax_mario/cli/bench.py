@@ -14,8 +14,8 @@ import sys
 from pathlib import Path
 
 from jax_mario.bench import throughput
-from jax_mario.bench.env import bench_env, print_env
-from jax_mario.cli import Parser, fail
+from jax_mario.bench.emulator import bench_env, print_env
+from jax_mario.cli.common import Parser, fail
 from jax_mario.config import add_config_flags
 
 SHOW = {"env": print_env, "actors": throughput.print_actors, "learner": throughput.print_learner,
@@ -23,7 +23,7 @@ SHOW = {"env": print_env, "actors": throughput.print_actors, "learner": throughp
 
 
 def _train_flags(parser) -> None:
-    from jax_mario.actors import KINDS
+    from jax_mario.envs.actors import KINDS
 
     parser.add_argument("--num-envs", type=int, default=1, help="environments (default 1, the paper's)")
     parser.add_argument("--actors", choices=KINDS, default="threads", help="how they run (default threads)")
@@ -98,7 +98,7 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
 
 def _demo_share(args: dict, parser, as_json: bool) -> int:
     from jax_mario.bench import demo_share
-    from jax_mario.chunkstore import CheckpointError
+    from jax_mario.storage.chunkstore import CheckpointError
 
     if not args["bonus"] >= 0:
         parser.error(f"invalid --bonus {args['bonus']}: must be >= 0")
@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     args = vars(parser.parse_args(argv))
     which, as_json = args.pop("which"), args.pop("json")
     log = (lambda msg: print(msg, file=sys.stderr)) if as_json else print
-    from jax_mario.train import reserve_acting_device
+    from jax_mario.training.trainer import reserve_acting_device
 
     reserve_acting_device()  # before any JAX operation, as bin/train.py
     if which == "all":

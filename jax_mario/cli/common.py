@@ -1,6 +1,6 @@
 """Command-line entry points behind the thin scripts in bin/: train.py, evaluate.py and perturb.py here,
-and the parser and error line every command shares; the others live with their layer (export: jax_mario.model,
-plot.py: jax_mario.analysis.cli, bench.py: jax_mario.bench.cli, compare.py and sweep.py:
+and the parser and error line every command shares; the others live with their layer (export: jax_mario.storage.shipped,
+plot.py: jax_mario.cli.plot, bench.py: jax_mario.cli.bench, compare.py and sweep.py:
 jax_mario.experiments), so that the core imports none of the layers above it.
 
 Exit codes: 0 done (or stopped by a signal with a checkpoint), 1 a run-time error
@@ -13,9 +13,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from jax_mario import rundir
-from jax_mario.actors import ActorError
-from jax_mario.chunkstore import CheckpointError, saved_anything
+from jax_mario.storage import rundir
+from jax_mario.envs.actors import ActorError
+from jax_mario.storage.chunkstore import CheckpointError, saved_anything
 from jax_mario.config import Config, add_config_flags
 from jax_mario.presets import apply_preset, describe, preset_names
 
@@ -79,8 +79,8 @@ def train_main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         parser.error(str(e))
 
-    from jax_mario.demo import DemoError
-    from jax_mario.train import Trainer, reserve_acting_device
+    from jax_mario.demo.search import DemoError
+    from jax_mario.training.trainer import Trainer, reserve_acting_device
 
     reserve_acting_device()
     if preset is not None:
@@ -98,10 +98,10 @@ def train_main(argv: list[str] | None = None) -> int:
 
 def params_source(source: Path, which: str = "last") -> tuple[Config, Path, bool | None]:
     """The config, params file and head of a run directory (its ``which`` params: last, best or clear)
-    or of a params file: a shipped agent keeps its config beside it (jax_mario.model), a bare file
+    or of a params file: a shipped agent keeps its config beside it (jax_mario.storage.shipped), a bare file
     plays the defaults and says its head itself (None). FileNotFoundError names a missing best.msgpack
     or clear.msgpack."""
-    from jax_mario.model import read_model_config
+    from jax_mario.storage.shipped import read_model_config
 
     if source.is_dir():
         config, params_path = rundir.read_config(source), source / rundir.PARAMS_FILES[which]
@@ -121,7 +121,7 @@ def add_source_flags(parser: Parser) -> None:
                         "--eval-every), or of its latest evaluation whose greedy episode cleared the level "
                         "(clear.msgpack) (default last)")
     parser.add_argument("--ensemble", nargs="+", metavar="PARAMS", help="play the mean of the Q-values of "
-                        "these params files and PARAMS_OR_RUN_DIR's (a snapshot ensemble, jax_mario.ensemble); "
+                        "these params files and PARAMS_OR_RUN_DIR's (a snapshot ensemble, jax_mario.learner.ensemble); "
                         "every member must be the same network")
 
 
@@ -193,10 +193,10 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     import json
 
-    from jax_mario.ensemble import load_policy
-    from jax_mario.evaluate import Recorder, evaluate, write_trace
-    from jax_mario.window import NoDisplay, Sinks, Window, check_display
-    from jax_mario.components import make_environment
+    from jax_mario.learner.ensemble import load_policy
+    from jax_mario.playback.episodes import Recorder, evaluate, write_trace
+    from jax_mario.playback.window import NoDisplay, Sinks, Window, check_display
+    from jax_mario.training.build import make_environment
 
     try:
         config, params_path, dueling = (Config(), None, None) if args.source is None \
@@ -249,7 +249,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
 def perturb_main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="perturb.py", description="One wrong action at each step of the greedy episode: which "
-                    "lose it, and how soon; and the epsilon win rate they predict (jax_mario.perturbation).")
+                    "lose it, and how soon; and the epsilon win rate they predict (jax_mario.playback.perturbation).")
     add_source_flags(parser)
     parser.add_argument("--every", type=int, default=1, help="branch at every K-th step of the path (default 1)")
     parser.add_argument("--horizon", type=int, help="cut a branch N steps after its wrong action (default: play "
@@ -270,9 +270,9 @@ def perturb_main(argv: list[str] | None = None) -> int:
 
     import json
 
-    from jax_mario.ensemble import load_policy
-    from jax_mario.evaluation import Players
-    from jax_mario.perturbation import probe, summarize, write_rows
+    from jax_mario.learner.ensemble import load_policy
+    from jax_mario.training.evaluation import Players
+    from jax_mario.playback.perturbation import probe, summarize, write_rows
 
     try:
         config, params_path, dueling = params_source(Path(args.source), args.params)

@@ -1,7 +1,7 @@
 """bin/plot.py: the figures and diagnostics of finished runs, from their logs (see plot.py and diagnostics.py).
 
-Apart from the core's entry points (jax_mario.cli) because it is the analysis layer's: the
-training and evaluation commands import nothing of the plots. Exit codes as jax_mario.cli's.
+Apart from the core's entry points (jax_mario.cli.common) because it is the analysis layer's: the
+training and evaluation commands import nothing of the plots. Exit codes as jax_mario.cli.common's.
 """
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from jax_mario import rundir
-from jax_mario.chunkstore import CheckpointError
-from jax_mario.cli import Parser, fail
+from jax_mario.storage import rundir
+from jax_mario.storage.chunkstore import CheckpointError
+from jax_mario.cli.common import Parser, fail
 
 
 def plot_main(argv: list[str] | None = None) -> int:

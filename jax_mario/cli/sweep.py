@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from jax_mario.cli import Parser
+from jax_mario.cli.common import Parser
 from jax_mario.config import add_config_flags
 from jax_mario.experiments.grid import SweepError, grid_record, make_grid, parse_seeds
 from jax_mario.presets import preset_names

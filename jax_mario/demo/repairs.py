@@ -6,7 +6,7 @@ Mario meets the later enemies at another phase in states the network has hardly 
 (docs/results.md, the perturbation probe). DAgger (Ross, Gordon & Bagnell 2011, "A Reduction of
 Imitation Learning and Structured Prediction to No-Regret Online Learning") cures such
 compounding errors by asking the expert what to do in the states a learner reaches off the
-expert's path. The expert here is the beam search on save states (jax_mario.demo), asked before
+expert's path. The expert here is the beam search on save states (jax_mario.demo.search), asked before
 training: at K steps spread evenly along the demonstration one action other than the
 demonstration's is played, and the search finds a way from there to the flag. Each repair's
 transitions after the wrong action join the demonstration's store (the wrong action itself is
@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario.demo import Demo, cache_path, macros_for, search
-from jax_mario.env import make_env
+from jax_mario.demo.search import Demo, cache_path, macros_for, search
+from jax_mario.envs.mario import make_env
 
 FORMAT = 1
 SEED = 0  # the wrong actions' draws: one set of repairs for every run's seed, like the demonstration
@@ -115,7 +115,7 @@ def cached_repairs(cache_dir: Path, demo: Demo, count: int, seed: int = SEED, pr
     if saved is not None:
         return saved, True
     repairs = find_repairs(demo, repair_points(len(demo), count), seed, progress=progress)
-    from jax_mario.chunkstore import atomic_write
+    from jax_mario.storage.chunkstore import atomic_write
 
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(path, json.dumps({"format": FORMAT, "demo": list(demo.actions), "seed": seed,

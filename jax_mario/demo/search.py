@@ -23,8 +23,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from jax_mario.actions import ACTION_SETS
-from jax_mario.env import make_env
+from jax_mario.envs.actions import ACTION_SETS
+from jax_mario.envs.mario import make_env
 
 # (buttons, agent steps held): wait, run, walk, run-jumps of three heights, a walking jump. A set
 # without one of these buttons combinations (the paper's has no right+B) searches without that macro.
@@ -121,7 +121,7 @@ class Demo:
     rewards: list
     flag: bool
     search_seconds: float
-    repairs: tuple = ()  # jax_mario.repairs.Repair, with --demo-repairs (kept in a cache of their own)
+    repairs: tuple = ()  # jax_mario.demo.repairs.Repair, with --demo-repairs (kept in a cache of their own)
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -179,7 +179,7 @@ def cached_demo(cache_dir: Path, world: int = 1, stage: int = 1, actions: str = 
         return saved, True
     demo = find_demo(world, stage, actions, reward, frame_skip, progress=progress)
     path.parent.mkdir(parents=True, exist_ok=True)
-    from jax_mario.chunkstore import atomic_write
+    from jax_mario.storage.chunkstore import atomic_write
 
     kept = {k: v for k, v in asdict(demo).items() if k != "repairs"}  # repairs keep a cache of their own
     atomic_write(path, json.dumps({"format": FORMAT, **kept}).encode())

@@ -2,7 +2,7 @@
 
 An action set is a tuple of button combinations, one an action; the environment presses an
 action's buttons as one controller byte on every frame of a step. A module of its own, apart from
-the environment's frame loop (jax_mario.env, which still answers both names), because the config,
+the environment's frame loop (jax_mario.envs.mario, which still answers both names), because the config,
 the demonstration's macros and the benchmarks' stock wrapper stack read the sets, not the loop.
 """
 

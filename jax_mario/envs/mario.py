@@ -26,8 +26,8 @@ import gymnasium as gym
 import numpy as np
 from gym_super_mario_bros import SuperMarioBrosEnv
 
-from jax_mario.actions import ACTION_SETS, action_bytes
-from jax_mario.preprocessing import FRAME_SIZE, downsample, max_pool, paper_frame_reward  # noqa: F401 (re-exported)
+from jax_mario.envs.actions import ACTION_SETS, action_bytes
+from jax_mario.envs.preprocessing import FRAME_SIZE, downsample, max_pool, paper_frame_reward  # noqa: F401 (re-exported)
 
 REWARDS = ("paper", "package")
 WORLDS = range(1, 9)

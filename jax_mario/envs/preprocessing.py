@@ -1,6 +1,6 @@
 """The paper's per-frame pieces (sections 2.2-2.3): its reward, the max-pool and the 84x84 resize.
 
-Pure functions of numbers and arrays; jax_mario.env composes them into the environment.
+Pure functions of numbers and arrays; jax_mario.envs.mario composes them into the environment.
 """
 
 from __future__ import annotations

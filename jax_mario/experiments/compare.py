@@ -23,11 +23,11 @@ from scipy import stats
 from jax_mario.analysis.compare_figure import plot_groups, run_curves, shared_settings
 from jax_mario.analysis.episode_stats import by_steps, first_flag, from_start, passed
 from jax_mario.analysis.eval_stats import evals_score
-from jax_mario.chunkstore import CheckpointError
-from jax_mario.cli import Parser, fail
+from jax_mario.storage.chunkstore import CheckpointError
+from jax_mario.cli.common import Parser, fail
 from jax_mario.experiments.compare_tables import FIRSTS, format_report, passed_table, window_table
 from jax_mario.config import Config
-from jax_mario.rundir import (checkpoint_meta, read_config, read_episodes, read_evaluation, read_evaluations,
+from jax_mario.storage.rundir import (checkpoint_meta, read_config, read_episodes, read_evaluation, read_evaluations,
                               read_preset)
 
 METRICS = ("win_rate", "max_x", "first_flag", "eval_win_rate", "eval_max_x", "evals_win_rate", "evals_max_x",

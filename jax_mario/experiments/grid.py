@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario import rundir
+from jax_mario.storage import rundir
 from jax_mario.analysis.episode_stats import flag_counts, from_start
-from jax_mario.chunkstore import CheckpointError, atomic_write
+from jax_mario.storage.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config, config_differences
 from jax_mario.presets import apply_preset
 

@@ -36,7 +36,7 @@ def run_trial(trial: Trial) -> dict:
     runs it where. An exclusive lock on the run directory keeps a retry from writing beside a
     dying attempt. Returns the Trainer's exit code and the trial's status afterwards.
     """
-    from jax_mario.train import Trainer, reserve_acting_device
+    from jax_mario.training.trainer import Trainer, reserve_acting_device
 
     reserve_acting_device()
     run_dir = Path(trial.config.run_dir)
@@ -179,7 +179,7 @@ def _interrupt(signum, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from jax_mario.experiments.sweep_cli import parse
+    from jax_mario.cli.sweep import parse
 
     args, trials, record = parse(argv)
     try:

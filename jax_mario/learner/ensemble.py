@@ -1,6 +1,6 @@
 """Snapshot ensembles: act on the mean of several params' Q-values (``bin/evaluate.py --ensemble``).
 
-One run's evaluations during training (jax_mario.evaluation) keep params whose greedy episode
+One run's evaluations during training (jax_mario.training.evaluation) keep params whose greedy episode
 cleared the level, and the greedy policy of a DQN changes in many states within a few updates
 (policy churn, Schaul et al. 2022): snapshots a few evaluations apart that all clear 1-1 each fail
 somewhere else under exploration. Averaging Q-estimates cuts their variance (Averaged-DQN,
@@ -12,7 +12,7 @@ Ensembles: Train 1, Get M for Free") combine theirs:
 
 A stack is an ordinary params pytree with a leading axis of K on every array, so one msgpack
 file (``bin/export.py --ensemble``) holds it and any flax user can restore it; every function
-that plays params (jax_mario.evaluate, the evaluation players, the perturbation probe) takes
+that plays params (jax_mario.playback.episodes, the evaluation players, the perturbation probe) takes
 either through :func:`q_values`.
 """
 
@@ -25,9 +25,9 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from jax_mario.checkpoint import load_params
-from jax_mario.chunkstore import CheckpointError
-from jax_mario.networks import Head, head_of, q_network, stacked_members
+from jax_mario.storage.checkpoint import load_params
+from jax_mario.storage.chunkstore import CheckpointError
+from jax_mario.learner.networks import Head, head_of, q_network, stacked_members
 
 
 def stack(members: Sequence) -> dict:

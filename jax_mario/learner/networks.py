@@ -97,14 +97,14 @@ def head_of(params) -> Head:
     """The head and action count of a params pytree (``{"params": {...}}``), from its layer names.
 
     Works on restored state dicts, initialised params and ``jax.eval_shape`` templates alike, and on
-    a stack of them (jax_mario.ensemble); raises ValueError when the pytree holds neither head.
+    a stack of them (jax_mario.learner.ensemble); raises ValueError when the pytree holds neither head.
     """
     return Head(int(_output_bias(params).shape[-1]), "advantage" in params["params"])
 
 
 def stacked_members(params) -> int:
     """0 for one Q-network's params; K for a stack of K of them (a leading axis on every array,
-    jax_mario.ensemble). ValueError when the pytree holds neither head."""
+    jax_mario.learner.ensemble). ValueError when the pytree holds neither head."""
     bias = _output_bias(params)
     return 0 if len(bias.shape) == 1 else int(bias.shape[0])
 

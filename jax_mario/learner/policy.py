@@ -1,6 +1,6 @@
 """Epsilon-greedy exploration (paper section 3.7): the jitted policies the loop and evaluation act with.
 
-Epsilon itself comes from a schedule (jax_mario.schedules, plain Python).
+Epsilon itself comes from a schedule (jax_mario.learner.schedules, plain Python).
 """
 
 from __future__ import annotations

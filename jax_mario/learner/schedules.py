@@ -3,7 +3,7 @@
 The paper's code multiplies epsilon by 0.99 after every learning update, with a
 floor of 0.02, so exploration is about gone after some 400 updates (two episodes):
 ``"paper"`` reproduces that; ``"linear"`` is the usual Atari DQN alternative.
-Apart from the epsilon-greedy policy (jax_mario.exploration, JAX) so that a config names
+Apart from the epsilon-greedy policy (jax_mario.learner.policy, JAX) so that a config names
 the schedules, and the loop computes epsilon, without loading JAX.
 """
 

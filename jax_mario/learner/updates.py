@@ -26,8 +26,8 @@ import optax
 from flax import struct
 from flax.training import train_state
 
-from jax_mario.batch import Batch
-from jax_mario.networks import init_params, q_network
+from jax_mario.replay.batch import Batch
+from jax_mario.learner.networks import init_params, q_network
 from jax_mario.variants import VARIANTS
 
 

@@ -21,8 +21,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jax_mario.exploration import make_policy
-from jax_mario.ensemble import q_values
+from jax_mario.learner.policy import make_policy
+from jax_mario.learner.ensemble import q_values
 
 RECORD_FORMATS = (".gif", ".mp4")
 NES_FPS = 60
@@ -73,7 +73,7 @@ def evaluate(env, params=None, episodes: int = 10, epsilon: float = 0.0, seed: i
     ``trace`` list (and params), every step appends its x_pos, action, Q-values and
     whether the action was off the greedy one. The network follows the params: the
     paper's head or the dueling one (Wang et al. 2016), read from their layer names, or the
-    mean of a stack's members (jax_mario.ensemble).
+    mean of a stack's members (jax_mario.learner.ensemble).
     """
     n = int(env.action_space.n)
     act = make_policy(q_values) if params is not None else None

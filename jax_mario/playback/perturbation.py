@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario.evaluate import Start, play
+from jax_mario.playback.episodes import Start, play
 
 COLUMNS = ("step", "x_pos", "greedy", "action", "outcome", "end_x", "steps_after")
 QUICK = 10  # a branch lost within this many steps of its wrong action had no time to recover
@@ -55,7 +55,7 @@ def outcome(row: dict) -> str:
 def probe(players, params, every: int = 1, horizon: int | None = None, progress=None,
           chunk: int = 64) -> tuple[dict, list[dict]]:
     """Branch off the greedy path with every other action at every ``every``-th step (module
-    docstring). ``players``: a jax_mario.evaluation.Players (environments, pool, jitted Q-network);
+    docstring). ``players``: a jax_mario.training.evaluation.Players (environments, pool, jitted Q-network);
     the branches play in lockstep, ``chunk`` at a time, ``progress`` told after each chunk.
     Returns the greedy episode's row and one row per branch (COLUMNS)."""
     starts, actions, greedy = greedy_path(players.envs[0], players.q_fn, params)

@@ -4,7 +4,7 @@ Separate preallocated arrays for state, action, reward, next state and done, a r
 index that overwrites the oldest entry once full, and the same uniformly drawn
 indices for every array. Observations are stored as uint8, not float32 as the
 paper's code did: 30,000 transitions take 1.7 GB instead of 6.8 GB. For large buffers
-:class:`jax_mario.frame_replay.FrameReplayBuffer` stores each frame once instead.
+:class:`jax_mario.replay.frames.FrameReplayBuffer` stores each frame once instead.
 
 Both buffers are fed an episode at a time: :meth:`begin_episode` with the reset
 observation, then :meth:`record` after every agent step; an :class:`NStepWindow` inside
@@ -19,7 +19,7 @@ from collections import deque
 
 import numpy as np
 
-from jax_mario.batch import Batch
+from jax_mario.replay.batch import Batch
 
 
 def available_memory() -> int | None:
@@ -177,7 +177,7 @@ class Ring:
     def update_priorities(self, abs_td) -> None:
         """Uniform replay keeps no priorities: the |TD errors| of an update are ignored.
 
-        :class:`jax_mario.priority.PrioritizedReplay` uses them; having this here lets the
+        :class:`jax_mario.replay.prioritized.PrioritizedReplay` uses them; having this here lets the
         training loop pass them on whichever buffer it holds.
         """
 

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from jax_mario.batch import Batch
-from jax_mario.replay import ReplayBuffer
+from jax_mario.replay.batch import Batch
+from jax_mario.replay.buffer import ReplayBuffer
 
 
 def demo_count(batch_size: int, share: float) -> int:
@@ -29,7 +29,7 @@ def demo_count(batch_size: int, share: float) -> int:
 def fill_store(env, actions: list[int], seed: int, n_step: int, gamma: float, repairs=()) -> ReplayBuffer:
     """Play the demonstration ``actions`` once from the level start through ``env`` (the run's own
     pipeline) into a buffer that holds exactly its transitions, n-step like every other, and of
-    each repair that reached the flag (jax_mario.repairs) the transitions after its wrong action.
+    each repair that reached the flag (jax_mario.demo.repairs) the transitions after its wrong action.
     ValueError if an episode ends early or does not end at the flag."""
     paths = [(list(actions), 0)] + [(r.actions, r.shown_from) for r in repairs if r.flag]
     store = ReplayBuffer(sum(len(a) - k for a, k in paths), env.observation_space.shape, seed, n_step, gamma)

@@ -9,7 +9,7 @@ the links back ``S - 1`` times and so never crosses an episode boundary, even wh
 several environments' frames interleave in the ring.
 
 Its transitions ring has the same capacity, index and sampling as
-:class:`jax_mario.replay.ReplayBuffer`, so both return the same batches for the same
+:class:`jax_mario.replay.buffer.ReplayBuffer`, so both return the same batches for the same
 seed and steps. The frame ring is a little larger than the transition ring, because
 an episode of T steps has T + 1 frames; should episodes be so short that a frame a
 stored transition needs is overwritten, that transition is skipped when drawn.
@@ -23,8 +23,8 @@ from collections import deque
 
 import numpy as np
 
-from jax_mario.batch import Batch
-from jax_mario.replay import Ring, check_memory, copy_in, ring_rows
+from jax_mario.replay.batch import Batch
+from jax_mario.replay.buffer import Ring, check_memory, copy_in, ring_rows
 
 INDEX_ARRAYS = ("obs_frame", "next_frame")
 

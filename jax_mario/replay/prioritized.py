@@ -12,8 +12,8 @@ Schaul et al., "Prioritized Experience Replay" (ICLR 2016), the proportional var
 - a new transition gets the largest priority seen so far, so that it is replayed at
   least once soon (Algorithm 1 line 6); 1 before any.
 
-:class:`PrioritizedReplay` wraps a :class:`jax_mario.replay.ReplayBuffer` or
-:class:`jax_mario.frame_replay.FrameReplayBuffer` and has their interface, plus
+:class:`PrioritizedReplay` wraps a :class:`jax_mario.replay.buffer.ReplayBuffer` or
+:class:`jax_mario.replay.frames.FrameReplayBuffer` and has their interface, plus
 :meth:`PrioritizedReplay.update_priorities`, which the uniform buffers have as a no-op:
 the training loop calls it after every update call whichever buffer it holds. Every
 random number comes from the wrapped buffer's own checkpointed generator.
@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from jax_mario.batch import Batch
-from jax_mario.sumtree import SumTree
+from jax_mario.replay.batch import Batch
+from jax_mario.replay.sumtree import SumTree
 
 
 def stratified_prefix_sums(total: float, batch_size: int, rng: np.random.Generator) -> np.ndarray:
@@ -123,7 +123,7 @@ class PrioritizedReplay:
         self.steps += 1
 
     def add(self, *transition, **named) -> None:
-        """Store one finished transition (a :class:`jax_mario.replay.ReplayBuffer` only) at the max priority."""
+        """Store one finished transition (a :class:`jax_mario.replay.buffer.ReplayBuffer` only) at the max priority."""
         start = self.buffer.index
         self.buffer.add(*transition, **named)
         self._stored_new(start, 1)

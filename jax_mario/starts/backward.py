@@ -4,10 +4,10 @@ Salimans & Chen (2018, "Learning Montezuma's Revenge from a Single Demonstration
 episodes from a state of one demonstration near its end and move the start back once the
 agent, from there, does as well as the demonstration often enough; the rest is ordinary RL.
 Go-Explore's second phase (Ecoffet et al. 2021) robustifies its found paths so. Here the
-demonstration is a list of agent actions from the level start to the flag (jax_mario.demo),
+demonstration is a list of agent actions from the level start to the flag (jax_mario.demo.search),
 and a start is a prefix of it: the emulator is deterministic, so replaying the prefix returns
 to the state exactly, and the actors cache each prefix's native save state, as the frontier
-restarts' archive does (jax_mario.restarts).
+restarts' archive does (jax_mario.starts.frontier).
 
 The rule, with tau the start (agent steps into the demonstration):
 
@@ -33,7 +33,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from jax_mario.restarts import NoRestarts
+from jax_mario.starts.frontier import NoRestarts
 
 
 def moved_back(tau: int, outcomes: list, window: int, rate: float, stride: int) -> int:

@@ -54,7 +54,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-KINDS = ("none", "frontier", "backward")  # backward: jax_mario.backward, over a demonstration
+KINDS = ("none", "frontier", "backward")  # backward: jax_mario.starts.backward, over a demonstration
 WEIGHTS = ("count", "difficulty", "failures")
 # Per from-start episode: a failure's weight halves in about 69 of them (some 14,000 agent steps of
 # the flag preset, whose episodes average ~100 steps and half start elsewhere), so the weights
@@ -288,5 +288,5 @@ def make_restarts(kind: str, num_envs: int, prob: float, cell_width: int, every:
     if kind == "none":
         return NoRestarts()
     if kind == "backward":
-        raise ValueError("backward restarts need a demonstration: jax_mario.components.make_starts builds them")
+        raise ValueError("backward restarts need a demonstration: jax_mario.training.build.make_starts builds them")
     return FrontierRestarts(num_envs, prob, cell_width, every, seed, weights, reach)

@@ -5,7 +5,7 @@ elsewhere with :func:`load_params`. A checkpoint is a directory ``checkpoint/ste
 with the learner state (msgpack; with an overlapped loop also the params the actors
 act on, one update behind), the loop's counters and RNG states (progress.json) and a
 ``manifest.json`` naming the chunks of the replay buffer's (and the loop's) arrays in
-``checkpoint/chunks/`` (see :mod:`jax_mario.chunkstore`): a chunk that did not change
+``checkpoint/chunks/`` (see :mod:`jax_mario.storage.chunkstore`): a chunk that did not change
 keeps its file, so a checkpoint writes about what was added since the last one.
 ``checkpoint/latest`` names the newest complete checkpoint. Every file is written to a
 temporary name, fsynced and renamed; new chunks before the manifest, ``latest`` only once
@@ -25,9 +25,9 @@ import jax
 import numpy as np
 from flax import serialization, traverse_util
 
-from jax_mario import chunkstore
-from jax_mario.chunkstore import CheckpointError, atomic_write  # noqa: F401 (defined there, used elsewhere too)
-from jax_mario.networks import head_of, init_params, stacked_members
+from jax_mario.storage import chunkstore
+from jax_mario.storage.chunkstore import CheckpointError, atomic_write  # noqa: F401 (defined there, used elsewhere too)
+from jax_mario.learner.networks import head_of, init_params, stacked_members
 
 FORMAT = 2  # 1: the arrays as npy files in the step directory, still read
 CHUNKS = "chunks"  # checkpoint/chunks/: every checkpoint's array chunks, shared between them
@@ -110,7 +110,7 @@ def load_params(path: Path, num_actions: int | None = None, dueling: bool | None
     The head (plain, or dueling as Wang et al. 2016) and the action count are read from
     the file; ``num_actions`` and ``dueling``, when given, must match them. A stack of K params
     (a snapshot ensemble) loads as one, every array with a leading axis of K. Play either with
-    ``jax_mario.ensemble.q_values(params, obs)``.
+    ``jax_mario.learner.ensemble.q_values(params, obs)``.
     """
     restored = _restore_msgpack(Path(path))
     try:
@@ -127,7 +127,7 @@ def load_params(path: Path, num_actions: int | None = None, dueling: bool | None
     template = jax.eval_shape(functools.partial(init_params, num_actions=found, dueling=found_dueling),
                               jax.random.key(0))
     what = f"{'dueling ' if found_dueling else ''}Q-network params for {found} actions"
-    if members:  # a snapshot ensemble (jax_mario.ensemble): every array gains a leading axis of K
+    if members:  # a snapshot ensemble (jax_mario.learner.ensemble): every array gains a leading axis of K
         template = jax.tree.map(lambda x: jax.ShapeDtypeStruct((members, *x.shape), x.dtype), template)
         what = f"a stack of {members} {what}"
     check_like(Path(path), template, restored, what)

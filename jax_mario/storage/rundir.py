@@ -9,7 +9,7 @@
         params.msgpack     the online params, the export (see checkpoint.load_params)
         checkpoint/        the full training state for exact resume
         evaluate.json      evaluations from the level start (bin/evaluate.py --save), by epsilon
-        evaluations.csv    a row per evaluation during training (--eval-every; jax_mario.evaluation)
+        evaluations.csv    a row per evaluation during training (--eval-every; jax_mario.training.evaluation)
         best.msgpack       the params of the best of those evaluations, and best.json its row
 """
 
@@ -22,13 +22,13 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
-from jax_mario.chunkstore import CheckpointError, atomic_write
+from jax_mario.storage.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config
 
 CSV_COLUMNS = ("episode", "agent_steps", "wall_seconds", "reward", "max_x_pos", "end_x_pos", "flag_get", "length",
                "epsilon", "mean_loss", "mean_q", "mean_abs_td", "steps_per_s", "start_x_pos", "restarted")
 # The params files a run writes: its last online params, its best evaluation's and those of its
-# latest evaluation whose greedy episode cleared the level (jax_mario.evaluation); each chosen
+# latest evaluation whose greedy episode cleared the level (jax_mario.training.evaluation); each chosen
 # one's evaluation row beside it.
 BEST, BEST_ROW = "best.msgpack", "best.json"
 CLEAR, CLEAR_ROW = "clear.msgpack", "clear.json"
@@ -216,7 +216,7 @@ def _evaluations(run_dir: Path) -> tuple[Path, dict]:
 
 def with_settings(result: dict, config: Config, seed: int, source: str | None, record: str | None,
                   sticky: float = 0.0) -> dict:
-    """``result`` (jax_mario.evaluate.evaluate's) with what it was played under, as evaluate.json keeps it:
+    """``result`` (jax_mario.playback.episodes.evaluate's) with what it was played under, as evaluate.json keeps it:
     the level, the stall truncation, the seed, the params' source, the recording, if any, and the
     sticky-action probability (0: the paper's deterministic emulator)."""
     return {**result, "world": config.world, "stage": config.stage, "stall_steps": config.stall_steps,
@@ -224,7 +224,7 @@ def with_settings(result: dict, config: Config, seed: int, source: str | None, r
 
 
 def save_evaluation(run_dir: Path, result: dict) -> Path:
-    """Add ``result`` (jax_mario.evaluate.evaluate's, with its ``epsilon``) to the run's evaluate.json
+    """Add ``result`` (jax_mario.playback.episodes.evaluate's, with its ``epsilon``) to the run's evaluate.json
     under :func:`evaluation_key`, replacing an older one at that epsilon and keeping the others."""
     path, saved = _evaluations(run_dir)
     saved[evaluation_key(result["epsilon"])] = result

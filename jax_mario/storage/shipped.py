@@ -1,7 +1,7 @@
 """A shipped agent: a params file and, beside it, the config it was trained with.
 
 ``bin/export.py RUN_DIR --params best --out models/NAME.msgpack`` copies a run's params (its
-last, or its best evaluation's, jax_mario.evaluation) to ``NAME.msgpack`` and writes
+last, or its best evaluation's, jax_mario.training.evaluation) to ``NAME.msgpack`` and writes
 ``NAME.json`` next to it: the run's config.json record (settings, preset, versions, commit)
 and where the params came from. The params file stays a plain ``flax.serialization`` msgpack
 that anyone can restore without this package; ``bin/evaluate.py NAME.msgpack`` reads the JSON
@@ -14,8 +14,8 @@ import json
 import shutil
 from pathlib import Path
 
-from jax_mario import rundir
-from jax_mario.chunkstore import CheckpointError, atomic_write
+from jax_mario.storage import rundir
+from jax_mario.storage.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config
 
 def config_path(params_path: Path) -> Path:
@@ -45,7 +45,7 @@ def read_model_config(params_path: Path) -> Config | None:
 def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = ()) -> dict:
     """Copy run ``which`` params (``last``, ``best`` or ``clear``) to ``out`` and write its config beside
     it; the record written. With ``ensemble``, params files of the same network (snapshots of the run),
-    ``out`` is the stack of them all, run's first (jax_mario.ensemble), and the record lists each with
+    ``out`` is the stack of them all, run's first (jax_mario.learner.ensemble), and the record lists each with
     the evaluation row beside it, if any. CheckpointError when the run has no such params or a member
     is another network."""
     run_dir, out = Path(run_dir), Path(out)
@@ -60,8 +60,8 @@ def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = ()) -> d
     record["model"] = {"run_dir": str(run_dir), "params": which, "agent_steps": steps, "chosen_by": chosen}
     out.parent.mkdir(parents=True, exist_ok=True)
     if ensemble:
-        from jax_mario.checkpoint import save_params
-        from jax_mario.ensemble import load_policy
+        from jax_mario.storage.checkpoint import save_params
+        from jax_mario.learner.ensemble import load_policy
 
         save_params(out, load_policy(source, None, config.dueling, ensemble))
         record["model"]["ensemble"] = [{"path": str(p), "chosen_by": _evaluation_row(Path(p))} for p in ensemble]
@@ -88,7 +88,7 @@ def _is_row(record) -> bool:
 
 def export_main(argv: list[str] | None = None) -> int:
     """bin/export.py: a run's params as a shipped agent."""
-    from jax_mario.cli import Parser, fail
+    from jax_mario.cli.common import Parser, fail
 
     parser = Parser(prog="export.py", description="Copy a run's params to a file of their own, with the config "
                     "they need beside it as JSON (bin/evaluate.py plays it).")
@@ -98,7 +98,7 @@ def export_main(argv: list[str] | None = None) -> int:
                         "(clear.msgpack) or its last (default best)")
     parser.add_argument("--ensemble", nargs="+", metavar="PARAMS", help="params files of the same network "
                         "(the run's snapshots) to stack with them: the agent plays their mean Q-values "
-                        "(jax_mario.ensemble)")
+                        "(jax_mario.learner.ensemble)")
     parser.add_argument("--out", required=True, metavar="FILE.msgpack", help="where to write them")
     args = parser.parse_args(argv)
     if Path(args.out).suffix != ".msgpack":

@@ -8,14 +8,14 @@ import dataclasses
 from pathlib import Path
 
 from jax_mario.config import Config
-from jax_mario.corridor import Corridor
-from jax_mario.demo import Demo, DemoError, cached_demo
-from jax_mario.demo_replay import DemoReplay, fill_store
-from jax_mario.env import make_env
-from jax_mario.frame_replay import FrameReplayBuffer
-from jax_mario.priority import PrioritizedReplay
-from jax_mario.replay import ReplayBuffer
-from jax_mario.restarts import make_restarts
+from jax_mario.envs.corridor import Corridor
+from jax_mario.demo.search import Demo, DemoError, cached_demo
+from jax_mario.replay.demonstration import DemoReplay, fill_store
+from jax_mario.envs.mario import make_env
+from jax_mario.replay.frames import FrameReplayBuffer
+from jax_mario.replay.prioritized import PrioritizedReplay
+from jax_mario.replay.buffer import ReplayBuffer
+from jax_mario.starts.frontier import make_restarts
 
 
 def make_environment(config: Config, render_mode: str | None = None, sticky: float = 0.0):
@@ -35,7 +35,7 @@ def demo_cache(run_dir: Path) -> Path:
 
 def make_demo(config: Config, cache_dir: Path, progress=print) -> Demo | None:
     """The demonstration a config names, with a line to ``progress`` on what it is: none; on Mario
-    the search's path (jax_mario.demo, made once per world, stage, action set, frame skip and reward
+    the search's path (jax_mario.demo.search, made once per world, stage, action set, frame skip and reward
     in ``cache_dir``); on the corridor its one shortest path. ValueError if the search found no way
     to the flag, DemoError."""
     if config.demo == "none":
@@ -53,7 +53,7 @@ def make_demo(config: Config, cache_dir: Path, progress=print) -> Demo | None:
     how = f"from the cache in {cache_dir}" if cached else f"found by search in {demo.search_seconds:.0f} s"
     progress(f"demonstration: {len(demo)} agent steps to the flag, {how}")
     if config.demo_repairs:
-        from jax_mario.repairs import cached_repairs
+        from jax_mario.demo.repairs import cached_repairs
 
         # Like the demonstration, the expert's data and not the run's: one search for every seed.
         repairs, cached = cached_repairs(cache_dir, demo, config.demo_repairs, progress=progress)
@@ -66,7 +66,7 @@ def make_demo(config: Config, cache_dir: Path, progress=print) -> Demo | None:
 
 def make_replay(config: Config, obs_shape: tuple[int, ...], demo: Demo | None = None):
     """The replay buffer a config names; ``auto`` stores frames once above 100,000 transitions. With a
-    demonstration, its store beside it (jax_mario.demo_replay), filled through the config's environment."""
+    demonstration, its store beside it (jax_mario.replay.demonstration), filled through the config's environment."""
     kind = config.replay
     if kind == "auto":
         kind = "frames" if config.buffer_size > 100_000 else "stacks"
@@ -89,9 +89,9 @@ def make_replay(config: Config, obs_shape: tuple[int, ...], demo: Demo | None = 
 
 def make_starts(config: Config, demo: Demo | None = None):
     """Where a config's episodes start: the level start, the frontier archive, or the backward
-    curriculum over the demonstration (jax_mario.backward)."""
+    curriculum over the demonstration (jax_mario.starts.backward)."""
     if config.restarts == "backward":
-        from jax_mario.backward import BackwardRestarts
+        from jax_mario.starts.backward import BackwardRestarts
 
         return BackwardRestarts(demo.actions, config.num_envs, config.restart_prob, config.seed, config.backward_first,
                                 config.backward_stride, config.backward_rate, config.backward_window,

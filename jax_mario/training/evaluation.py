@@ -14,7 +14,7 @@ writes its params to ``best.msgpack`` and its row to ``best.json``; one whose gr
 reaches the flag writes them to ``clear.msgpack`` and ``clear.json`` (the latest such, as that
 Mario project keeps its model: the params to watch clear the level), and with ``keep_clears`` to
 ``snapshots/clear-STEP.msgpack`` as well, every one of them: the members of a snapshot ensemble
-(jax_mario.ensemble). Choosing the best of many
+(jax_mario.learner.ensemble). Choosing the best of many
 evaluations flatters it: the figure to report for a chosen snapshot is a fresh evaluation on
 other seeds (:data:`FRESH_STREAM`, bin/bench.py learn), never the episodes that chose it.
 """
@@ -29,14 +29,14 @@ from pathlib import Path
 
 import jax
 
-from jax_mario import rundir
-from jax_mario.checkpoint import save_params
-from jax_mario.chunkstore import atomic_write
-from jax_mario.components import make_environment
+from jax_mario.storage import rundir
+from jax_mario.storage.checkpoint import save_params
+from jax_mario.storage.chunkstore import atomic_write
+from jax_mario.training.build import make_environment
 from jax_mario.config import Config
-from jax_mario.evaluate import episode_rngs, play, summarize
-from jax_mario.ensemble import q_values
-from jax_mario.rundir import BEST, BEST_ROW, CLEAR, CLEAR_ROW, read_best  # noqa: F401 (read_best: its public face)
+from jax_mario.playback.episodes import episode_rngs, play, summarize
+from jax_mario.learner.ensemble import q_values
+from jax_mario.storage.rundir import BEST, BEST_ROW, CLEAR, CLEAR_ROW, read_best  # noqa: F401 (read_best: its public face)
 
 # The streams of the evaluation draws: during training (with the step), and the fresh ones of a
 # chosen snapshot, which must not reuse the episodes that chose it.
@@ -73,8 +73,8 @@ def eval_row(agent_steps: int, episodes: int, wall: float, greedy: dict, explore
 
 class Players:
     """Environments of their own and a thread pool, playing a params' episodes in lockstep
-    (jax_mario.evaluate.play); ``apply_fn`` defaults to the network the params are (one Q-network's or
-    a snapshot ensemble's, jax_mario.ensemble.q_values); ``sticky`` plays
+    (jax_mario.playback.episodes.play); ``apply_fn`` defaults to the network the params are (one Q-network's or
+    a snapshot ensemble's, jax_mario.learner.ensemble.q_values); ``sticky`` plays
     them under sticky actions (Machado et al. 2018)."""
 
     def __init__(self, config: Config, slots: int, apply_fn=None, sticky: float = 0.0):

@@ -29,19 +29,19 @@ import jax
 import numpy as np
 from tensorboardX import SummaryWriter
 
-from jax_mario import checkpoint, rundir
-from jax_mario.actors import ActorError, make_actors
-from jax_mario.components import demo_cache, make_demo, make_environment, make_replay, make_starts
+from jax_mario.storage import checkpoint, rundir
+from jax_mario.envs.actors import ActorError, make_actors
+from jax_mario.training.build import demo_cache, make_demo, make_environment, make_replay, make_starts
 from jax_mario.config import Config
-from jax_mario.evaluation import make_evaluation
-from jax_mario.devices import acting_device, reserve_acting_device  # noqa: F401 (bin/ and tests import it here)
-from jax_mario.exploration import make_stepped_policy
-from jax_mario.batch import stack
-from jax_mario.learner import create_state, pretrain, update, update_many
-from jax_mario.progress import METRICS, Episode, Progress, all_finite, episode_row, metric_rows
-from jax_mario.progressbar import ProgressBar
-from jax_mario.schedules import epsilon_at, make_schedule
-from jax_mario.sticky import sticky
+from jax_mario.training.evaluation import make_evaluation
+from jax_mario.training.devices import acting_device, reserve_acting_device  # noqa: F401 (bin/ and tests import it here)
+from jax_mario.learner.policy import make_stepped_policy
+from jax_mario.replay.batch import stack
+from jax_mario.learner.updates import create_state, pretrain, update, update_many
+from jax_mario.training.state import METRICS, Episode, Progress, all_finite, episode_row, metric_rows
+from jax_mario.training.progress_bar import ProgressBar
+from jax_mario.learner.schedules import epsilon_at, make_schedule
+from jax_mario.envs.sticky import sticky
 
 
 def make_learner(config: Config, key, num_actions: int):
@@ -220,7 +220,7 @@ class Trainer:
             self.acting = self.learner.params  # on the learner's device already
 
     def _evaluate_if_due(self, before: int) -> None:
-        """Evaluation during training (jax_mario.evaluation), when agent steps ``before`` -> now reach it."""
+        """Evaluation during training (jax_mario.training.evaluation), when agent steps ``before`` -> now reach it."""
         if not self.evaluation.due(before, self.p.steps):
             return
         row = self.evaluation.evaluate(self.learner.params, self.p.steps, self.p.episodes, self._wall(), self.tb)

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from jax_mario.analysis import diagnostics
-from jax_mario.analysis.cli import plot_main
+from jax_mario.cli.plot import plot_main
 from jax_mario.analysis.levelmap import level_strip
-from jax_mario.cli import evaluate_main, train_main
+from jax_mario.cli.common import evaluate_main, train_main
 
 
 @pytest.fixture(scope="module")

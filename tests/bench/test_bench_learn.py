@@ -10,17 +10,17 @@ from pathlib import Path
 
 import pytest
 
-from jax_mario.bench.cli import main as bench_main
+from jax_mario.cli.bench import main as bench_main
 from jax_mario.bench.learn_report import print_learn
 from jax_mario.bench.learning import demo_figures
 from jax_mario.bench.runs import parse_seeds
-from jax_mario.components import demo_cache
+from jax_mario.training.build import demo_cache
 from jax_mario.config import Config
-from jax_mario.demo import cache_path, read_demo
+from jax_mario.demo.search import cache_path, read_demo
 from jax_mario.experiments.compare import main as compare_main
 from runs import rows
 
-DEMO_1_1 = Path(__file__).parent / "data" / "demo-1-1-paper-skip4-paper.json"
+DEMO_1_1 = Path(__file__).resolve().parents[1] / "data" / "demo-1-1-paper-skip4-paper.json"
 TINY = ["learn", "--env", "corridor", "--seeds", "0", "--fresh-episodes", "2", "--buffer-size", "300",
         "--learning-starts", "60", "--no-progress", "--json"]
 
@@ -155,7 +155,7 @@ def test_a_demonstrations_search_time_is_added_to_the_first_greedy_clear(tmp_pat
     assert demo_figures(Config(), run_dir, during) is None  # no demonstration
     assert demo_figures(config, tmp_path / "elsewhere" / "x", during) is None  # none searched there
     # With repairs (--demo-repairs), their searches' time is added too, from their cache beside the demonstration.
-    from jax_mario.repairs import FORMAT, Repair, repairs_path
+    from jax_mario.demo.repairs import FORMAT, Repair, repairs_path
 
     made = [Repair(100, 0, list(demo.actions), True, 90.0), Repair(200, 1, list(demo.actions[:201]), False, 30.0)]
     repairs_path(cache.parent, demo, 2).write_text(json.dumps(

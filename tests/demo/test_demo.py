@@ -1,4 +1,4 @@
-"""The demonstration (jax_mario.demo) and DQfD's large-margin loss (jax_mario.learner)."""
+"""The demonstration (jax_mario.demo.search) and DQfD's large-margin loss (jax_mario.learner.updates)."""
 
 from pathlib import Path
 
@@ -7,14 +7,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jax_mario import demo
-from jax_mario.batch import Batch
-from jax_mario.components import make_environment
+from jax_mario.demo import search
+from jax_mario.replay.batch import Batch
+from jax_mario.training.build import make_environment
 from jax_mario.config import Config
-from jax_mario.demo_replay import fill_store
+from jax_mario.replay.demonstration import fill_store
 from jax_mario.presets import apply_preset
-from jax_mario.env import ACTION_SETS, make_env
-from jax_mario.learner import create_state, huber, large_margin_loss, loss_fn, td_targets
+from jax_mario.envs.mario import ACTION_SETS, make_env
+from jax_mario.learner.updates import create_state, huber, large_margin_loss, loss_fn, td_targets
 
 
 @pytest.mark.parametrize("q, a, want", [
@@ -59,21 +59,21 @@ def test_the_margin_applies_to_demonstration_samples_only():
 
 def test_macros_follow_the_action_set():
     paper = dict(enumerate(ACTION_SETS["paper"]))
-    got = demo.macros_for("paper")
+    got = search.macros_for("paper")
     # The paper's set has no right+B: no run macro; the others map to its indices.
     assert [(paper[a], hold) for a, hold in got] == [
         (("NOOP",), 3), (("right",), 2), (("right", "A", "B"), 2), (("right", "A", "B"), 5), (("right", "A", "B"), 9),
         (("right", "A"), 6)]
-    assert len(demo.macros_for("right_only")) == len(demo.macros_for("complex")) == len(demo.MACROS)
+    assert len(search.macros_for("right_only")) == len(search.macros_for("complex")) == len(search.MACROS)
 
 
 def test_a_short_search_is_deterministic_on_any_number_of_threads_and_replays_exactly():
     envs = [make_env(actions="paper") for _ in range(3)]
     try:
-        path, flag = demo.search(envs[0], demo.macros_for("paper"), max_depth=6)
-        again, _ = demo.search(envs[0], demo.macros_for("paper"), max_depth=6)
-        threaded, _ = demo.search(envs, demo.macros_for("paper"), max_depth=6)  # the beam split 3 ways
-        xs, rewards, _ = demo.replay(envs[0], path)
+        path, flag = search.search(envs[0], search.macros_for("paper"), max_depth=6)
+        again, _ = search.search(envs[0], search.macros_for("paper"), max_depth=6)
+        threaded, _ = search.search(envs, search.macros_for("paper"), max_depth=6)  # the beam split 3 ways
+        xs, rewards, _ = search.replay(envs[0], path)
     finally:
         for env in envs:
             env.close()
@@ -82,22 +82,22 @@ def test_a_short_search_is_deterministic_on_any_number_of_threads_and_replays_ex
     assert sum(rewards) > 0
 
 
-DATA = Path(__file__).parent / "data"  # the search's 1-1 demonstration, as cached_demo keeps it (made 2026-12-17)
+DATA = Path(__file__).resolve().parents[1] / "data"  # the search's 1-1 demonstration, as cached_demo keeps it (made 2026-12-17)
 
 
 def test_the_cached_demonstration_replays_to_the_flag_through_the_flag_presets_pipeline():
-    found, cached = demo.cached_demo(DATA, 1, 1, "paper", "paper", 4)
+    found, cached = search.cached_demo(DATA, 1, 1, "paper", "paper", 4)
     assert cached and found.flag and len(found) == 304 and found.x_pos[-1] >= 3150
     config = Config(**apply_preset("flag", {}))  # its stall truncation (100 steps) too
     env = make_environment(config)
     try:
-        xs, rewards, flag = demo.replay(env, found.actions)
+        xs, rewards, flag = search.replay(env, found.actions)
         store = fill_store(env, found.actions, 0, config.n_step, config.gamma)
         # The search's last macro reached the flag before its end: the path stops there.
         env.reset()
         for a in found.actions[:-3]:
             env.step(a)
-        info, after, played = demo._play(env, env.snapshot(), (found.actions[-1], 9))
+        info, after, played = search._play(env, env.snapshot(), (found.actions[-1], 9))
     finally:
         env.close()
     assert flag and xs == found.x_pos and rewards == pytest.approx(found.rewards)

@@ -4,7 +4,7 @@ import csv
 
 import pytest
 
-from jax_mario.cli import train_main
+from jax_mario.cli.common import train_main
 from runs import untimed
 
 CORRIDOR = ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",

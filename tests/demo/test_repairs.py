@@ -1,4 +1,4 @@
-"""Repaired demonstrations (jax_mario.repairs, ``--demo-repairs``): the search's corrections of one
+"""Repaired demonstrations (jax_mario.demo.repairs, ``--demo-repairs``): the search's corrections of one
 wrong action, on the real emulator, into the demonstration's store."""
 
 import json
@@ -7,19 +7,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jax_mario import demo, repairs
-from jax_mario.components import make_demo, make_environment, make_replay
+from jax_mario.demo import repairs, search
+from jax_mario.training.build import make_demo, make_environment, make_replay
 from jax_mario.config import Config
-from jax_mario.demo_replay import fill_store
-from jax_mario.env import make_env
+from jax_mario.replay.demonstration import fill_store
+from jax_mario.envs.mario import make_env
 from jax_mario.presets import apply_preset
 
-DATA = Path(__file__).parent / "data"  # the search's 304-step demonstration of 1-1
+DATA = Path(__file__).resolve().parents[1] / "data"  # the search's 304-step demonstration of 1-1
 
 
 @pytest.fixture(scope="module")
 def shown():
-    found, cached = demo.cached_demo(DATA, 1, 1, "paper", "paper", 4)
+    found, cached = search.cached_demo(DATA, 1, 1, "paper", "paper", 4)
     assert cached and len(found) == 304
     return found
 
@@ -49,7 +49,7 @@ def test_the_wrong_action_is_any_other_uniformly():
 def test_a_search_from_a_start_returns_a_path_that_begins_with_it(shown):
     env = make_env(1, 1, "paper", "paper", 4)
     try:  # a start that reaches the flag itself: returned as it is
-        assert demo.search(env, demo.macros_for("paper"), start=shown.actions) == (list(shown.actions), True)
+        assert search.search(env, search.macros_for("paper"), start=shown.actions) == (list(shown.actions), True)
     finally:
         env.close()
 
@@ -60,7 +60,7 @@ def test_a_repair_reaches_the_flag_from_one_wrong_action_on_the_emulator(shown, 
     assert repair.actions[280] == repair.wrong != shown.actions[280]
     env = make_env(1, 1, "paper", "paper", 4)
     try:
-        xs, _, flag = demo.replay(env, repair.actions)
+        xs, _, flag = search.replay(env, repair.actions)
     finally:
         env.close()
     assert flag and xs[-1] >= 3150
@@ -93,7 +93,7 @@ def test_repairs_are_cached_beside_the_demonstration_and_only_for_it(shown, repa
     got, cached = repairs.cached_repairs(tmp_path, shown, 1)
     assert cached and got == [repair]
     assert repairs.read_cached(path, shown, seed=1) is None  # other draws
-    other = demo.Demo(**{**shown.__dict__, "actions": shown.actions[:-1] + [0]})
+    other = search.Demo(**{**shown.__dict__, "actions": shown.actions[:-1] + [0]})
     assert repairs.read_cached(path, other, seed=0) is None  # another demonstration
 
 

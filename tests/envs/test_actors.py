@@ -5,8 +5,8 @@ import functools
 import numpy as np
 import pytest
 
-from jax_mario.actors import make_actors
-from jax_mario.env import make_env
+from jax_mario.envs.actors import make_actors
+from jax_mario.envs.mario import make_env
 
 
 @pytest.mark.parametrize("kind", ["threads", "processes"])

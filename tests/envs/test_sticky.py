@@ -1,8 +1,8 @@
-"""Sticky actions in training (jax_mario.sticky): Machado et al. 2018's repetition at the agent step."""
+"""Sticky actions in training (jax_mario.envs.sticky): Machado et al. 2018's repetition at the agent step."""
 
 import numpy as np
 
-from jax_mario.sticky import STREAM, repeats, sticky
+from jax_mario.envs.sticky import STREAM, repeats, sticky
 
 
 def test_p_zero_executes_the_chosen_actions_and_draws_nothing():
@@ -38,9 +38,9 @@ def test_the_repeat_rate_is_p():
 def test_training_steps_the_repeated_action_and_replays_the_chosen_one(tmp_path):
     import jax
 
-    from jax_mario.checkpoint import load_checkpoint
-    from jax_mario.learner import create_state
-    from jax_mario.replay import ReplayBuffer
+    from jax_mario.storage.checkpoint import load_checkpoint
+    from jax_mario.learner.updates import create_state
+    from jax_mario.replay.buffer import ReplayBuffer
     from runs import train
 
     d = tmp_path / "sticky"
@@ -71,7 +71,7 @@ def test_a_run_with_sticky_training_resumes_as_one_that_never_stopped(tmp_path):
 def test_bad_train_sticky_exits_2(tmp_path):
     import pytest
 
-    from jax_mario.cli import train_main
+    from jax_mario.cli.common import train_main
 
     for bad in ("1", "-0.1", "often"):
         with pytest.raises(SystemExit) as e:

@@ -13,9 +13,9 @@ import time
 import numpy as np
 import pytest
 
-from jax_mario.cli import evaluate_main
-from jax_mario.env import make_env
-from jax_mario.window import SCALE, Window
+from jax_mario.cli.common import evaluate_main
+from jax_mario.envs.mario import make_env
+from jax_mario.playback.window import SCALE, Window
 
 XWD_FIELDS = 25  # uint32 big-endian fields of an XWD header (X11's XWDFile.h)
 

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from jax_mario import rundir
+from jax_mario.storage import rundir
 from jax_mario.analysis import compare_figure, episode_stats
 from jax_mario.config import Config
 from jax_mario.experiments import compare
@@ -354,7 +354,7 @@ def test_evals_metrics_of_a_run_without_evaluations_are_one_line(tmp_path, capsy
 
 
 def test_plot_evals_draws_the_mean_of_runs(tmp_path, capsys):
-    from jax_mario.analysis.cli import plot_main
+    from jax_mario.cli.plot import plot_main
     from jax_mario.analysis.plot import evaluation_curves
 
     a = evals_run(tmp_path / "a", [(100, 0, 0.0, 500), (200, 1, 0.5, 1000)])
@@ -388,7 +388,7 @@ def test_until_scores_longer_runs_as_if_they_had_stopped_there(tmp_path, capsys)
 
 
 def test_plot_until_draws_the_evaluations_and_episodes_logged_by_then(tmp_path, capsys):
-    from jax_mario.analysis.cli import plot_main
+    from jax_mario.cli.plot import plot_main
     from jax_mario.analysis.plot import evaluation_curves, figure1
 
     a = evals_run(tmp_path / "a", [(100, 0, 0.0, 500), (200, 1, 0.5, 1000), (300, 1, 0.9, 3000)])

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from jax_mario import rundir
-from jax_mario.chunkstore import CheckpointError
-from jax_mario.cli import train_main
+from jax_mario.storage import rundir
+from jax_mario.storage.chunkstore import CheckpointError
+from jax_mario.cli.common import train_main
 from jax_mario.experiments import grid
 from jax_mario.experiments.grid import SweepError
 from jax_mario.experiments.sweep import check_resources, main as sweep_main

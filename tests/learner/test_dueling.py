@@ -9,14 +9,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jax_mario.checkpoint import CheckpointError, load_checkpoint, load_params, save_checkpoint, save_params
-from jax_mario.cli import evaluate_main, train_main
+from jax_mario.storage.checkpoint import CheckpointError, load_checkpoint, load_params, save_checkpoint, save_params
+from jax_mario.cli.common import evaluate_main, train_main
 from jax_mario.config import Config
-from jax_mario.batch import Batch
-from jax_mario.learner import create_state, update
-from jax_mario.networks import QNetwork, combine_streams, head_of, init_params, num_params, q_network
-from jax_mario.replay import ReplayBuffer
-from jax_mario.rundir import write_config
+from jax_mario.replay.batch import Batch
+from jax_mario.learner.updates import create_state, update
+from jax_mario.learner.networks import QNetwork, combine_streams, head_of, init_params, num_params, q_network
+from jax_mario.replay.buffer import ReplayBuffer
+from jax_mario.storage.rundir import write_config
 from runs import rows, untimed
 
 CONVS = (8 * 8 * 4 * 32 + 32) + (4 * 4 * 32 * 64 + 64) + (3 * 3 * 64 * 64 + 64)

@@ -1,4 +1,4 @@
-"""Snapshot ensembles (jax_mario.ensemble, evaluate.py/perturb.py/export.py --ensemble): the mean of the
+"""Snapshot ensembles (jax_mario.learner.ensemble, evaluate.py/perturb.py/export.py --ensemble): the mean of the
 members' Q-values, checked by hand and against each member's own network; the stack on disk; the CLI."""
 
 import csv
@@ -10,15 +10,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jax_mario.checkpoint import load_params, save_params
-from jax_mario.chunkstore import CheckpointError
-from jax_mario.cli import evaluate_main, perturb_main, train_main
-from jax_mario.ensemble import load_policy, q_values, stack, unstack
-from jax_mario.evaluation import SNAPSHOTS, snapshot_name
-from jax_mario.model import export_main
-from jax_mario.networks import head_of, init_params, q_network, stacked_members
+from jax_mario.storage.checkpoint import load_params, save_params
+from jax_mario.storage.chunkstore import CheckpointError
+from jax_mario.cli.common import evaluate_main, perturb_main, train_main
+from jax_mario.learner.ensemble import load_policy, q_values, stack, unstack
+from jax_mario.training.evaluation import SNAPSHOTS, snapshot_name
+from jax_mario.storage.shipped import export_main
+from jax_mario.learner.networks import head_of, init_params, q_network, stacked_members
 
-MODEL = Path(__file__).resolve().parents[1] / "models" / "ddqn-1-1.msgpack"
+MODEL = Path(__file__).resolve().parents[2] / "models" / "ddqn-1-1.msgpack"
 CORRIDOR = ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",
             "--learning-starts", "32", "--no-progress", "--seed", "1"]
 

@@ -5,9 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jax_mario.exploration import make_policy, make_stepped_policy
-from jax_mario.networks import QNetwork, init_params
-from jax_mario.schedules import linear_epsilon, make_schedule, paper_epsilon
+from jax_mario.learner.policy import make_policy, make_stepped_policy
+from jax_mario.learner.networks import QNetwork, init_params
+from jax_mario.learner.schedules import linear_epsilon, make_schedule, paper_epsilon
 
 # A tiny Q-function for the statistics: every state has the same Q-values, argmax 2.
 FIXED_Q = jnp.array([0.1, -1.0, 3.0, 0.5])

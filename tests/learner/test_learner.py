@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import rlax
 
-from jax_mario.batch import Batch
-from jax_mario.learner import bootstrap_target, create_state, huber, update
-from jax_mario.networks import QNetwork, init_params, num_params
+from jax_mario.replay.batch import Batch
+from jax_mario.learner.updates import bootstrap_target, create_state, huber, update
+from jax_mario.learner.networks import QNetwork, init_params, num_params
 
 ONLINE = jnp.array([[1.0, 5.0, 2.0], [3.0, 0.0, 1.0]])
 TARGET = jnp.array([[4.0, 2.0, 6.0], [0.0, 7.0, 1.0]])
@@ -208,7 +208,7 @@ def test_n_step_horizon_discounts_the_bootstrap():
 
 
 def test_update_many_equals_sequential_updates():
-    from jax_mario.learner import update_many
+    from jax_mario.learner.updates import update_many
 
     state = create_state(jax.random.key(0), 5, variant="ddqn", target_every=2)
     batches = [fixed_batch(seed=s) for s in range(3)]
@@ -224,7 +224,7 @@ def test_update_many_equals_sequential_updates():
 
 
 def test_stack_puts_k_batches_on_a_leading_axis_and_keeps_none_fields():
-    from jax_mario.batch import stack
+    from jax_mario.replay.batch import stack
 
     def host(seed, weight):
         b = fixed_batch(seed=seed, B=2)._asdict()

@@ -1,4 +1,4 @@
-"""The perturbation probe (jax_mario.perturbation, bin/perturb.py): one wrong action off the greedy path.
+"""The perturbation probe (jax_mario.playback.perturbation, bin/perturb.py): one wrong action off the greedy path.
 
 Its branches start from save states taken along the greedy episode; the oracle here replays each
 from the level start instead (the greedy actions up to its step, its wrong action, then the
@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jax_mario.checkpoint import load_params
-from jax_mario.cli import params_source, perturb_main
-from jax_mario.evaluation import Players
-from jax_mario.perturbation import greedy_path, probe, summarize
+from jax_mario.storage.checkpoint import load_params
+from jax_mario.cli.common import params_source, perturb_main
+from jax_mario.training.evaluation import Players
+from jax_mario.playback.perturbation import greedy_path, probe, summarize
 
-MODEL = Path(__file__).resolve().parents[1] / "models" / "ddqn-1-1.msgpack"
+MODEL = Path(__file__).resolve().parents[2] / "models" / "ddqn-1-1.msgpack"
 
 
 @pytest.fixture(scope="module")

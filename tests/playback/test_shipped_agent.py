@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from jax_mario.cli import evaluate_main
+from jax_mario.cli.common import evaluate_main
 
-MODEL = Path(__file__).resolve().parents[1] / "models" / "ddqn-1-1.msgpack"
+MODEL = Path(__file__).resolve().parents[2] / "models" / "ddqn-1-1.msgpack"
 
 
 def test_the_shipped_agent_was_trained_on_1_1_with_its_config_beside_it():

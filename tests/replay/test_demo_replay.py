@@ -1,12 +1,12 @@
-"""A demonstration's store beside the agent's replay (jax_mario.demo_replay)."""
+"""A demonstration's store beside the agent's replay (jax_mario.replay.demonstration)."""
 
 import numpy as np
 import pytest
 
-from jax_mario.corridor import Corridor
-from jax_mario.demo_replay import DemoReplay, demo_count, fill_store
-from jax_mario.priority import PrioritizedReplay
-from jax_mario.replay import ReplayBuffer
+from jax_mario.envs.corridor import Corridor
+from jax_mario.replay.demonstration import DemoReplay, demo_count, fill_store
+from jax_mario.replay.prioritized import PrioritizedReplay
+from jax_mario.replay.buffer import ReplayBuffer
 
 RIGHT = [1, 1, 1, 1]  # the corridor's demonstration: four steps right reach the goal
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from jax_mario.replay import ReplayBuffer, transition_bytes
+from jax_mario.replay.buffer import ReplayBuffer, transition_bytes
 
 SHAPE = (4, 6, 6)
 
@@ -66,7 +66,7 @@ def test_memory_is_reported_and_checked():
 
 
 def test_n_step_window_by_hand():
-    from jax_mario.replay import NStepWindow
+    from jax_mario.replay.buffer import NStepWindow
 
     w = NStepWindow(3, 0.5)
     assert w.push("s0", 0, 1.0, "s1", False, False) == []
@@ -86,7 +86,7 @@ def test_n_step_window_by_hand():
 
 
 def test_one_step_window_passes_through():
-    from jax_mario.replay import NStepWindow
+    from jax_mario.replay.buffer import NStepWindow
 
     w = NStepWindow(1, 0.9)
     assert w.push("s0", 4, -2.5, "s1", False, False) == [("s0", 4, -2.5, "s1", False, 1)]
@@ -102,10 +102,11 @@ def test_the_host_side_parts_import_no_jax():
     import subprocess
     import sys
 
-    modules = ["batch", "sumtree", "replay", "frame_replay", "priority", "restarts", "components", "config",
-               "rundir", "cli", "presets", "bench.runs", "analysis.episode_stats", "analysis.compare_figure",
-               "experiments.compare", "experiments.grid", "experiments.sweep_cli", "experiments.sweep",
-               "analysis.eval_stats", "demo", "demo_replay", "backward", "variants", "schedules", "sticky"]
+    modules = ["replay.batch", "replay.sumtree", "replay.buffer", "replay.frames", "replay.prioritized",
+               "starts.frontier", "training.build", "config", "storage.rundir", "cli.common", "presets",
+               "bench.runs", "analysis.episode_stats", "analysis.compare_figure", "experiments.compare",
+               "experiments.grid", "cli.sweep", "experiments.sweep", "analysis.eval_stats", "demo.search",
+               "replay.demonstration", "starts.backward", "variants", "learner.schedules", "envs.sticky"]
     code = ("import sys\n" + "".join(f"import jax_mario.{m}\n" for m in modules)
             + "print(sorted({m.split('.')[0] for m in sys.modules} & {'jax', 'jaxlib', 'flax', 'optax'}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

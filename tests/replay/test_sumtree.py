@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from jax_mario.sumtree import SumTree, last_writes
+from jax_mario.replay.sumtree import SumTree, last_writes
 
 
 def tree(values) -> SumTree:

@@ -1,11 +1,11 @@
-"""The backward curriculum (jax_mario.backward): its moves on hand-made outcomes, its draws, its state."""
+"""The backward curriculum (jax_mario.starts.backward): its moves on hand-made outcomes, its draws, its state."""
 
 import json
 
 import numpy as np
 import pytest
 
-from jax_mario.backward import BackwardRestarts, moved_back
+from jax_mario.starts.backward import BackwardRestarts, moved_back
 
 DEMO = [1, 3, 4, 1, 0] * 10  # 50 agent actions
 

@@ -5,12 +5,12 @@ import json
 import numpy as np
 import pytest
 
-from jax_mario.actors import ThreadActors, make_actors
+from jax_mario.envs.actors import ThreadActors, make_actors
 from jax_mario.config import Config
-from jax_mario.corridor import Corridor
-from jax_mario.env import make_env
-from jax_mario.restarts import Archive, FrontierRestarts, cell_weights, difficulty_weights, make_restarts
-from jax_mario.train import Trainer
+from jax_mario.envs.corridor import Corridor
+from jax_mario.envs.mario import make_env
+from jax_mario.starts.frontier import Archive, FrontierRestarts, cell_weights, difficulty_weights, make_restarts
+from jax_mario.training.trainer import Trainer
 from runs import resumed_equals_one_go, rows, train
 
 # Run right with jumps: survives the first Goomba and gets past x_pos 400 within 60 steps.

@@ -10,11 +10,11 @@ import time
 import numpy as np
 import pytest
 
-from jax_mario import chunkstore
-from jax_mario.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from jax_mario.frame_replay import FrameReplayBuffer
-from jax_mario.priority import PrioritizedReplay
-from jax_mario.replay import ReplayBuffer, ring_rows
+from jax_mario.storage import chunkstore
+from jax_mario.storage.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from jax_mario.replay.frames import FrameReplayBuffer
+from jax_mario.replay.prioritized import PrioritizedReplay
+from jax_mario.replay.buffer import ReplayBuffer, ring_rows
 from runs import ROOT
 
 SHAPE = (4, 6, 6)
@@ -250,8 +250,8 @@ FULL_DISK = """
 import resource, sys
 import numpy as np
 from pathlib import Path
-from jax_mario.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from jax_mario.replay import ReplayBuffer
+from jax_mario.storage.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from jax_mario.replay.buffer import ReplayBuffer
 
 run, learner = Path(sys.argv[1]), {"w": np.zeros(4)}
 buf = ReplayBuffer(200, (4, 84, 84), 0)  # a 28,224-byte row
@@ -293,8 +293,8 @@ KILLED = """
 import sys
 import numpy as np
 from pathlib import Path
-from jax_mario import chunkstore
-from jax_mario.checkpoint import save_checkpoint
+from jax_mario.storage import chunkstore
+from jax_mario.storage.checkpoint import save_checkpoint
 sys.path.insert(0, sys.argv[2])
 from test_chunkstore import LEARNER, MAKERS, feed
 

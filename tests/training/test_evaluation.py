@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 from flax import serialization
 
-from jax_mario import evaluation
-from jax_mario.cli import evaluate_main, train_main
+from jax_mario.training import evaluation
+from jax_mario.cli.common import evaluate_main, train_main
 from jax_mario.config import Config
-from jax_mario.corridor import Corridor
-from jax_mario.env import make_env
-from jax_mario.evaluate import episode_rngs, play
-from jax_mario.model import export_main
-from jax_mario.networks import init_params, q_network
+from jax_mario.envs.corridor import Corridor
+from jax_mario.envs.mario import make_env
+from jax_mario.playback.episodes import episode_rngs, play
+from jax_mario.storage.shipped import export_main
+from jax_mario.learner.networks import init_params, q_network
 from runs import ROOT, rows, untimed
 
 # The corridor, small and quick: it learns to walk right within a few hundred agent steps.

@@ -13,7 +13,7 @@ from jax_mario.analysis import episode_stats
 from jax_mario.analysis.diagnostics import death_map
 from jax_mario.analysis.plot import figure1
 from jax_mario.config import Config
-from jax_mario.rundir import CSV_COLUMNS, read_episodes, write_config
+from jax_mario.storage.rundir import CSV_COLUMNS, read_episodes, write_config
 
 
 def write_run(run_dir, rows, variant="ddqn", columns=CSV_COLUMNS):

@@ -1,6 +1,6 @@
 """It learns: each variant, through the training program, solves the pixel corridor.
 
-The corridor (jax_mario.corridor) has the same (4, 84, 84) uint8 observations as Mario
+The corridor (jax_mario.envs.corridor) has the same (4, 84, 84) uint8 observations as Mario
 and an exactly known optimum (return 1); a myopic policy takes the 0.1 bait next to
 the start and a random walk scores about 0.3. The same Config, CNN, replay and loop as
 `bin/train.py --env corridor`, 1,000 agent steps, a fixed seed.
@@ -14,12 +14,12 @@ head learns here with every other lever on.
 
 import pytest
 
-from jax_mario.checkpoint import load_params
+from jax_mario.storage.checkpoint import load_params
 from jax_mario.config import Config
-from jax_mario.corridor import ACTIONS, BAIT, OPTIMAL_RETURN
-from jax_mario.evaluate import evaluate
-from jax_mario.components import make_environment
-from jax_mario.train import Trainer
+from jax_mario.envs.corridor import ACTIONS, BAIT, OPTIMAL_RETURN
+from jax_mario.playback.episodes import evaluate
+from jax_mario.training.build import make_environment
+from jax_mario.training.trainer import Trainer
 
 STEPS = 1000
 

@@ -15,13 +15,13 @@ import jax
 import numpy as np
 import pytest
 
-from jax_mario.bench.cli import main as bench_main
-from jax_mario.checkpoint import load_checkpoint
-from jax_mario.cli import train_main
+from jax_mario.cli.bench import main as bench_main
+from jax_mario.storage.checkpoint import load_checkpoint
+from jax_mario.cli.common import train_main
 from jax_mario.config import Config
-from jax_mario.frame_replay import FrameReplayBuffer
-from jax_mario.learner import create_state
-from jax_mario.train import Trainer
+from jax_mario.replay.frames import FrameReplayBuffer
+from jax_mario.learner.updates import create_state
+from jax_mario.training.trainer import Trainer
 
 import runs
 from runs import ROOT
@@ -56,7 +56,7 @@ def test_the_run_does_not_depend_on_a_second_cpu_device(tmp_path):
     # In this process the overlapped loop acts on a second CPU device (conftest); a process
     # whose JAX started first has one device, shared by acting and learning.
     assert train(tmp_path / "two", "--total-steps", "200") == 0
-    code = ("import sys, jax; assert len(jax.devices()) == 1; from jax_mario.cli import train_main; "
+    code = ("import sys, jax; assert len(jax.devices()) == 1; from jax_mario.cli.common import train_main; "
             "sys.exit(train_main(sys.argv[1:]))")
     subprocess.run([sys.executable, "-c", code, *SMALL, "--run-dir", str(tmp_path / "one"), "--total-steps", "200"],
                    cwd=ROOT, check=True, capture_output=True)
@@ -194,7 +194,7 @@ def test_a_dead_worker_stops_the_run_with_a_checkpoint_that_resumes_exactly(tmp_
 
 
 def test_progress_reads_the_single_environment_layout_of_older_checkpoints():
-    from jax_mario.progress import Episode, Progress
+    from jax_mario.training.state import Episode, Progress
 
     old = {"steps": 7, "episodes": 1, "updates": 3, "wall": 2.5, "csv_rows": 1, "recent_rewards": [4.0],
            "recent_wins": [0], "actions": [1, 3], "reward": 6.0, "max_x": 60, "metrics": [[0.5, 1.0, 0.2]],

@@ -15,15 +15,15 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
-from jax_mario.analysis.cli import plot_main
+from jax_mario.cli.plot import plot_main
 from jax_mario.analysis.plot import trailing_mean
-from jax_mario.checkpoint import CheckpointError, load_checkpoint, load_params
-from jax_mario.cli import evaluate_main, train_main
-from jax_mario.frame_replay import FrameReplayBuffer
-from jax_mario.learner import create_state
-from jax_mario.networks import QNetwork
-from jax_mario.replay import ReplayBuffer
-from jax_mario.rundir import CSV_COLUMNS
+from jax_mario.storage.checkpoint import CheckpointError, load_checkpoint, load_params
+from jax_mario.cli.common import evaluate_main, train_main
+from jax_mario.replay.frames import FrameReplayBuffer
+from jax_mario.learner.updates import create_state
+from jax_mario.learner.networks import QNetwork
+from jax_mario.replay.buffer import ReplayBuffer
+from jax_mario.storage.rundir import CSV_COLUMNS
 from runs import ROOT, SMALL, rows, train, untimed
 
 def learner_and_replay(run_dir, variant="ddqn", buffer=300, replay="stacks"):
@@ -262,7 +262,7 @@ def test_a_full_disk_stops_with_one_line_and_a_later_resume_works(tmp_path):
     d, ref = tmp_path / "run", tmp_path / "ref"
     assert train_main([*flags, "--run-dir", str(d), "--total-steps", "100"]) == 0
     limited = ("import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20)); "
-               "from jax_mario.cli import train_main; sys.exit(train_main(sys.argv[1:]))")
+               "from jax_mario.cli.common import train_main; sys.exit(train_main(sys.argv[1:]))")
     out = subprocess.run([sys.executable, "-c", limited, "--resume", str(d), "--total-steps", "300", "--no-progress"],
                          capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert out.returncode == 1, out.stderr[-2000:]

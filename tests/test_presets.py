@@ -4,10 +4,10 @@ import json
 
 import pytest
 
-from jax_mario.cli import train_main
+from jax_mario.cli.common import train_main
 from jax_mario.config import Config
 from jax_mario.presets import PRESETS, apply_preset
-from jax_mario.rundir import read_config
+from jax_mario.storage.rundir import read_config
 
 
 def test_every_preset_is_a_valid_config():
