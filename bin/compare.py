@@ -4,7 +4,7 @@
 
 import sys
 
-from jax_mario.experiments.compare import main
+from jax_mario.cli.compare import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -3,7 +3,7 @@
 
 import sys
 
-from jax_mario.cli.common import evaluate_main
+from jax_mario.cli.evaluate import evaluate_main
 
 if __name__ == "__main__":
     sys.exit(evaluate_main())

@@ -3,7 +3,7 @@
 
 import sys
 
-from jax_mario.storage.shipped import export_main
+from jax_mario.cli.export import export_main
 
 if __name__ == "__main__":
     sys.exit(export_main())

@@ -3,7 +3,7 @@
 
 import sys
 
-from jax_mario.cli.common import perturb_main
+from jax_mario.cli.perturb import perturb_main
 
 if __name__ == "__main__":
     sys.exit(perturb_main())

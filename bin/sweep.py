@@ -3,7 +3,7 @@
 
 import sys
 
-from jax_mario.experiments.sweep import main
+from jax_mario.cli.sweep import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -3,7 +3,7 @@
 
 import sys
 
-from jax_mario.cli.common import train_main
+from jax_mario.cli.train import train_main
 
 if __name__ == "__main__":
     sys.exit(train_main())

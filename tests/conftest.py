@@ -11,7 +11,7 @@ os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 
-from jax_mario.training.trainer import reserve_acting_device  # noqa: E402
+from jax_mario.training.devices import reserve_acting_device  # noqa: E402
 
 # As bin/train.py does: a second CPU device, so the overlapped loop acts beside the update.
 reserve_acting_device()

@@ -3,7 +3,7 @@
 import csv
 from pathlib import Path
 
-from jax_mario.cli.common import train_main
+from jax_mario.cli.train import train_main
 
 ROOT = Path(__file__).resolve().parents[1]
 # Small and quick: a 300-transition buffer, episodes cut after 8 steps without progress.

@@ -8,6 +8,7 @@ No emulator, no JAX: plain text.
 
 from __future__ import annotations
 
+import importlib
 import re
 from pathlib import Path
 
@@ -127,3 +128,45 @@ def test_slugs_follow_github():
         "the-papers-comparison-at-this-machines-scale-2026-12-16"
     assert slug("Measure it: `bin/bench.py learn` reports the flag") == "measure-it-binbenchpy-learn-reports-the-flag"
     assert slug("Every run of 300,000 agent steps") == "every-run-of-300000-agent-steps"
+
+
+# The public imports the README and the docs show keep working (issue 36: the package was laid out anew).
+
+def shown_imports(text: str) -> list[str]:
+    """Every ``from jax_mario... import a, b`` line and every dotted ``jax_mario.x.y`` name a page shows."""
+    lines = re.findall(r"from (jax_mario[\w.]*) import ([\w, ]+)", text)
+    names = [f"{module}:{name.strip()}" for module, names in lines for name in names.split(",") if name.strip()]
+    dotted = re.findall(r"`(jax_mario(?:\.\w+)+)", text)
+    return names + dotted
+
+
+def resolves(shown: str) -> bool:
+    """Whether ``module:name`` or ``jax_mario.a.b.attr`` names something that exists."""
+    if ":" in shown:
+        module, name = shown.split(":")
+        return hasattr(importlib.import_module(module), name)
+    parts = shown.split(".")
+    for i in range(len(parts), 0, -1):  # the longest importable prefix, then attributes
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for attr in parts[i:]:
+            if not hasattr(obj, attr):
+                return False
+            obj = getattr(obj, attr)
+        return True
+    return False
+
+
+def test_the_imports_the_docs_show_work():
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    shown = sorted({s for page in pages for s in shown_imports(page.read_text())})
+    assert len(shown) >= 8  # the learner's face, make_env, the config, load_params, QNetwork, ...
+    assert [s for s in shown if not resolves(s)] == []
+
+
+def test_the_import_checker_sees_a_gone_name():
+    shown = shown_imports("`jax_mario.learner.QNetwork` and `jax_mario.networks.QNetwork`\n"
+                          "from jax_mario.learner import create_state, no_such_thing\n")
+    assert [resolves(s) for s in shown] == [True, False, True, False]

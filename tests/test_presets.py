@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from jax_mario.cli.common import train_main
+from jax_mario.cli.train import train_main
 from jax_mario.config import Config
 from jax_mario.presets import PRESETS, apply_preset
 from jax_mario.storage.rundir import read_config

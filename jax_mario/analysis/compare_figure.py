@@ -9,45 +9,10 @@ import dataclasses
 import textwrap
 from pathlib import Path
 
-import numpy as np
-from scipy import stats
-
-from jax_mario.analysis.episode_stats import from_start
-from jax_mario.analysis.plot import trailing_mean
+from jax_mario.analysis.curves import band
 from jax_mario.config import Config
 from jax_mario.presets import apply_preset
 from jax_mario.storage.rundir import read_config, read_preset
-
-GRID_POINTS = 200
-
-
-def run_curves(episodes: dict, window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(agent steps, reward as a trailing mean over ``window``, win % over the last ``window``),
-    one point per episode from the level start."""
-    start = from_start(episodes)
-    wins = (np.asarray(start["flag_get"], float) != 0).astype(float)
-    return (np.asarray(start["agent_steps"], float), trailing_mean(start["reward"], window),
-            100 * trailing_mean(wins, window))
-
-
-def band(curves: list, resamples: int = 10_000, seed: int = 0) -> tuple:
-    """(grid, [(mean, low, high)] per curve kind) for one group's ``curves`` (run_curves of each run):
-    each interpolated onto a common grid of agent steps up to the shortest run; the line is the mean
-    over runs, the band a 95 % percentile bootstrap over runs of that mean (scipy.stats.bootstrap
-    along the runs axis); low = high = mean for a group of one run."""
-    lo, hi = max(c[0][0] for c in curves), min(c[0][-1] for c in curves)
-    grid = np.linspace(lo, hi, GRID_POINTS) if lo < hi else np.array([hi])
-    out = []
-    for k in (1, 2):
-        y = np.stack([np.interp(grid, c[0], c[k]) for c in curves])
-        mean = y.mean(0)
-        if len(curves) < 2:
-            out.append((mean, mean, mean))
-            continue
-        ci = stats.bootstrap((y,), np.mean, axis=0, vectorized=True, confidence_level=0.95, n_resamples=resamples,
-                             method="percentile", rng=np.random.default_rng(seed), batch=1000)
-        out.append((mean, ci.confidence_interval.low, ci.confidence_interval.high))
-    return grid, out
 
 
 def shared_settings(run_dirs: list, group_by: str) -> str:

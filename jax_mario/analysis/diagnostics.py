@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from jax_mario.analysis.curves import trailing_mean
 from jax_mario.analysis.episode_stats import restarted_mask
-from jax_mario.analysis.plot import trailing_mean
 from jax_mario.storage.rundir import read_config, read_episodes
 
 

@@ -17,17 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from jax_mario.analysis.curves import band, trailing_mean
 from jax_mario.analysis.episode_stats import from_start, restarted_mask
 from jax_mario.storage.rundir import read_config, read_episodes, read_evaluations
-
-
-def trailing_mean(x, window: int) -> np.ndarray:
-    """Mean of the last ``window`` values at each point (fewer at the start)."""
-    x = np.asarray(x, dtype=float)
-    c = np.concatenate([[0.0], np.cumsum(x)])
-    i = np.arange(1, len(x) + 1)
-    lo = np.maximum(0, i - window)
-    return (c[i] - c[lo]) / (i - lo)
 
 
 def figure1(run_dirs: list[Path], out: Path, window: int = 500, until: int | None = None) -> dict:
@@ -85,7 +77,7 @@ def evaluation_curves(run_dirs: list[Path], out: Path, resamples: int = 10_000, 
                       until: int | None = None) -> dict:
     """The evaluation curve (evaluations.csv, --eval-every) into ``out``: the win rate at the
     evaluation's epsilon and the mean max x_pos against agent steps, greedy clears marked; a line
-    per variant, several runs as their mean with a 95 % bootstrap band (compare_figure.band). Beside
+    per variant, several runs as their mean with a 95 % bootstrap band (curves.band). Beside
     it the paper's DDQN figure, about 50 % wins at epsilon 0.02 after 10,000 episodes (section 5).
     Returns per variant: runs, agent steps, the mean curves and the greedy clears."""
     import matplotlib
@@ -93,7 +85,6 @@ def evaluation_curves(run_dirs: list[Path], out: Path, resamples: int = 10_000, 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from jax_mario.analysis.compare_figure import band
 
     groups: dict[str, list] = defaultdict(list)
     epsilons, mario = set(), True

@@ -67,10 +67,10 @@ def bench_checkpoint(buffer_size: int = 1_000_000, replay: str = "frames", new_s
     from flax import serialization
 
     from jax_mario.bench.throughput import filled_frames
-    from jax_mario.storage.checkpoint import forget
-    from jax_mario.replay.frames import frame_transition_bytes
     from jax_mario.learner.updates import create_state
     from jax_mario.replay.buffer import transition_bytes
+    from jax_mario.replay.frames import frame_transition_bytes
+    from jax_mario.storage.checkpoint import forget
 
     shape = (4, 84, 84)
     pool = np.random.default_rng(0).integers(0, 256, (64, *shape), dtype=np.uint8)

@@ -19,9 +19,14 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jax_mario.storage import checkpoint, rundir
-from jax_mario.training.build import demo_cache, make_demo, make_environment, make_replay
 from jax_mario.learner.updates import update
+from jax_mario.storage import checkpoint, rundir
+from jax_mario.training.build import (
+    demo_cache,
+    make_demo,
+    make_environment,
+    make_replay,
+)
 
 DQFD_DEMO_BONUS = 1.0  # eps_d of Hester et al. (2018), whose agent transitions get eps_a = 0.001
 
@@ -37,7 +42,7 @@ def measure(run_dir: Path, bonus: float = DQFD_DEMO_BONUS) -> dict:
     """At ``run_dir``'s newest checkpoint: the fixed share it trained with, the share DQfD's bonus
     would give its demonstration, and the |TD errors| behind them. ValueError for a run without a
     demonstration or without prioritized replay (there is no agent priority to compare with)."""
-    from jax_mario.training.trainer import make_learner
+    from jax_mario.training.agent import make_learner
 
     config = rundir.read_config(run_dir)
     if config.demo == "none" or config.priority == "none":

@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario.storage import rundir
 from jax_mario.analysis import episode_stats, eval_stats
 from jax_mario.bench.runs import LearnError, SeedRun, plan_run, seed_run_dir
 from jax_mario.config import Config, config_differences
 from jax_mario.presets import apply_preset
+from jax_mario.storage import rundir
 
 # What bench.py learn changes from the paper's defaults to learn 1-1 within a CPU budget; every
 # one is a train.py flag, recorded in the run's config.json, and may be overridden on the command line.
@@ -69,9 +69,9 @@ def plan_seeds(preset: str | None, total_steps: int, overrides: dict, seeds: lis
 
 def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: bool = True) -> bool:
     """Train (or continue) one seed's run to its budget; False when a signal stopped it first."""
-    from jax_mario.envs.actors import ActorError
-    from jax_mario.storage.checkpoint import CheckpointError
     from jax_mario.demo.search import DemoError
+    from jax_mario.envs.actors import ActorError
+    from jax_mario.storage.files import FileError
     from jax_mario.training.trainer import Trainer
 
     total = run.config.total_steps
@@ -83,13 +83,15 @@ def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: b
     try:
         trainer = Trainer(run.config, run.run_dir, resume=run.status == "continue", progress_bar=progress_bar,
                           preset=preset)
-    except (CheckpointError, MemoryError, ActorError, DemoError) as e:
+    except (FileError, MemoryError, ActorError, DemoError) as e:
         raise LearnError(str(e)) from None
-    if trainer.run() != 0:
-        raise LearnError(f"training seed {run.seed} failed (see above): {run.run_dir}")
+    outcome = trainer.run()
+    if outcome.exit_code != 0:
+        why = outcome.reason + (f": {outcome.detail}" if outcome.detail else "")
+        raise LearnError(f"training seed {run.seed} failed ({why}): {run.run_dir}")
     try:  # short of the budget: a signal stopped the run, with a checkpoint
         return rundir.trained_so_far(run.run_dir)[0] >= total
-    except CheckpointError as e:
+    except FileError as e:
         raise LearnError(str(e)) from None
 
 
@@ -100,10 +102,12 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
     greedy episode and ``episodes`` at ``epsilon`` of the last params and of the best snapshot (if any),
     and ``episodes`` of the random policy; with ``sticky`` > 0, the best snapshot's (else the last
     params') again under sticky actions (Machado et al. 2018): one that memorised a path fails there."""
-    from jax_mario.storage.checkpoint import CheckpointError, load_params
     from jax_mario.playback.episodes import Recorder, evaluate
-    from jax_mario.training.evaluation import BEST, Players, read_best
+    from jax_mario.storage.checkpoint import load_params
+    from jax_mario.storage.files import FileError
+    from jax_mario.storage.rundir import read_best
     from jax_mario.training.build import make_environment
+    from jax_mario.training.evaluation import BEST, Players
 
     config = run.config
     with contextlib.ExitStack() as emulators:  # closed at the end: a bench of many seeds does not pile them up
@@ -118,7 +122,7 @@ def evaluate_seed(run: SeedRun, episodes: int, epsilon: float, record: str | Non
             best = load(run.run_dir / BEST) if chosen is not None else None
             evals = rundir.read_evaluations(run.run_dir) if config.eval_every is not None else None
             steps, seconds = rundir.trained_so_far(run.run_dir)
-        except CheckpointError as e:
+        except FileError as e:
             raise LearnError(str(e)) from None
         figures = {}
         for which, (name, params) in enumerate((("last", last), ("best", best), ("random", None))):
@@ -181,8 +185,8 @@ def demo_figures(config: Config, run_dir: Path, during: dict | None) -> dict | N
     issue's clock starts before the search)."""
     if config.demo != "search" or config.env == "corridor":
         return None
-    from jax_mario.training.build import demo_cache
     from jax_mario.demo.search import cache_path, read_demo
+    from jax_mario.training.build import demo_cache
 
     demo = read_demo(cache_path(demo_cache(run_dir), config.world, config.stage, config.actions, config.frame_skip,
                                 config.reward))

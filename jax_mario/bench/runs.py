@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from jax_mario.storage import rundir
-from jax_mario.storage.chunkstore import CheckpointError
 from jax_mario.config import Config, config_differences
+from jax_mario.storage import rundir
+from jax_mario.storage.files import FileError
 
 # Not part of what a run is: where it lives, and its budget, which a resume may raise (as train.py --resume).
 IGNORED = ("run_dir", "total_steps")
@@ -64,7 +64,7 @@ def plan_run(seed: int, run_dir: Path, config: Config, derived=()) -> SeedRun:
         return SeedRun(seed, run_dir, config, "new", 0)
     try:
         stored = rundir.read_config(run_dir)
-    except CheckpointError as e:  # a broken config.json
+    except FileError as e:  # a broken config.json
         raise LearnError(str(e)) from None
     differ = config_differences(stored, config, (*IGNORED, *derived))
     if differ:
@@ -73,7 +73,7 @@ def plan_run(seed: int, run_dir: Path, config: Config, derived=()) -> SeedRun:
                          "pass the flags it was made with, or another --run-root")
     try:
         meta = rundir.checkpoint_meta(run_dir)
-    except CheckpointError as e:  # a broken progress.json
+    except FileError as e:  # a broken progress.json
         raise LearnError(str(e)) from None
     if meta is None:
         raise LearnError(f"{run_dir} holds a run without a checkpoint (stopped before its first one?): "

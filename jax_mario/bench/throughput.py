@@ -65,11 +65,11 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_
     K separate calls; each figure next to its reference."""
     import jax
 
-    from jax_mario.replay.frames import FrameReplayBuffer
-    from jax_mario.replay.batch import stack
     from jax_mario.learner.updates import create_state, update, update_many
-    from jax_mario.replay.prioritized import PrioritizedReplay
+    from jax_mario.replay.batch import stack
     from jax_mario.replay.buffer import ReplayBuffer
+    from jax_mario.replay.frames import FrameReplayBuffer
+    from jax_mario.replay.prioritized import PrioritizedReplay
 
     rng = np.random.default_rng(0)
     pool = rng.integers(0, 256, (64, 4, 84, 84), dtype=np.uint8)
@@ -162,10 +162,11 @@ def bench_actors(n: int = 2, steps: int = 600, progress=print) -> dict:
     with batched epsilon-greedy action selection through the paper's CNN on every step."""
     import jax
 
-    from jax_mario.envs.actors import KINDS, make_actors
+    from jax_mario.config import ACTORS
+    from jax_mario.envs.actors import make_actors
     from jax_mario.envs.mario import make_env
-    from jax_mario.learner.policy import make_stepped_policy
     from jax_mario.learner.networks import init_params, q_network
+    from jax_mario.learner.policy import make_stepped_policy
 
     act = make_stepped_policy(q_network(5).apply)
     params = init_params(jax.random.key(0), 5)
@@ -186,13 +187,13 @@ def bench_actors(n: int = 2, steps: int = 600, progress=print) -> dict:
     result["one_env_steps_per_s"] = run(with_one, 1)
     with_one.close()
     progress(f"  1 environment: {result['one_env_steps_per_s']:.0f} agent steps/s")
-    for kind in KINDS:
+    for kind in ACTORS:
         actors = make_actors(kind, make_env, n)
         result[f"{kind}_steps_per_s"] = run(actors, n)
         actors.close()
         result[f"{kind}_ratio"] = result[f"{kind}_steps_per_s"] / result["one_env_steps_per_s"]
         progress(f"  {n} {kind}: {result[f'{kind}_steps_per_s']:.0f} agent steps/s")
-    result["best"] = max(KINDS, key=lambda k: result[f"{k}_steps_per_s"])
+    result["best"] = max(ACTORS, key=lambda k: result[f"{k}_steps_per_s"])
     result["ratio"] = result[f"{result['best']}_ratio"]  # the headline: the faster kind against one environment
     return result
 
@@ -227,8 +228,8 @@ def bench_train(n: int = 1, kind: str = "threads", train_every: int = 1, steps: 
 
     import jax
 
-    from jax_mario.envs.actors import make_actors
     from jax_mario.config import Config
+    from jax_mario.envs.actors import make_actors
     from jax_mario.learner.updates import update
     from jax_mario.training.build import make_environment
     from jax_mario.training.trainer import Trainer
@@ -249,7 +250,7 @@ def bench_train(n: int = 1, kind: str = "threads", train_every: int = 1, steps: 
 
         def act_and_step():
             nonlocal obs
-            _, obs, *_ = actors.step(np.asarray(ref.act(ref.acting, obs, 0.02, ref.act_key, actors_steps[0])))
+            _, obs, *_ = actors.step(np.asarray(ref.agent.policy(ref.agent.acting, obs, 0.02, ref.agent.act_key, actors_steps[0])))
             actors_steps[0] += n
 
         def learn():

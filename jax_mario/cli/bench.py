@@ -23,10 +23,10 @@ SHOW = {"env": print_env, "actors": throughput.print_actors, "learner": throughp
 
 
 def _train_flags(parser) -> None:
-    from jax_mario.envs.actors import KINDS
+    from jax_mario.config import ACTORS
 
     parser.add_argument("--num-envs", type=int, default=1, help="environments (default 1, the paper's)")
-    parser.add_argument("--actors", choices=KINDS, default="threads", help="how they run (default threads)")
+    parser.add_argument("--actors", choices=ACTORS, default="threads", help="how they run (default threads)")
     parser.add_argument("--train-every", type=int, default=1, help="agent steps per update (default 1, the paper's)")
     parser.add_argument("--steps", type=int, default=300, help="agent steps of each contender per round (default 300)")
     parser.add_argument("--rounds", type=int, default=2, help="alternating rounds (default 2)")
@@ -98,13 +98,13 @@ def _learn(args: dict, parser, log, as_json: bool) -> int:
 
 def _demo_share(args: dict, parser, as_json: bool) -> int:
     from jax_mario.bench import demo_share
-    from jax_mario.storage.chunkstore import CheckpointError
+    from jax_mario.storage.files import FileError
 
     if not args["bonus"] >= 0:
         parser.error(f"invalid --bonus {args['bonus']}: must be >= 0")
     try:
         res = demo_share.measure(Path(args["run_dir"]), args["bonus"])
-    except (ValueError, CheckpointError) as e:
+    except (ValueError, FileError) as e:
         return fail(str(e))
     print(json.dumps(res)) if as_json else demo_share.print_demo_share(res)
     return 0
@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     args = vars(parser.parse_args(argv))
     which, as_json = args.pop("which"), args.pop("json")
     log = (lambda msg: print(msg, file=sys.stderr)) if as_json else print
-    from jax_mario.training.trainer import reserve_acting_device
+    from jax_mario.training.devices import reserve_acting_device
 
     reserve_acting_device()  # before any JAX operation, as bin/train.py
     if which == "all":
@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     if which == "checkpoint":
         if args["buffer_size"] < 1 or args["new_steps"] < 1:
             parser.error("--buffer-size and --new-steps must be >= 1")
-        from jax_mario.bench import checkpoint as ckpt
+        from jax_mario.bench import checkpoint_writes as ckpt
 
         try:
             res = ckpt.bench_checkpoint(args["buffer_size"], args["replay"], args["new_steps"], args["dir"], log)

@@ -9,9 +9,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from jax_mario.storage import rundir
-from jax_mario.storage.chunkstore import CheckpointError
 from jax_mario.cli.common import Parser, fail
+from jax_mario.storage import rundir
+from jax_mario.storage.files import FileError
 
 
 def plot_main(argv: list[str] | None = None) -> int:
@@ -65,7 +65,7 @@ def plot_main(argv: list[str] | None = None) -> int:
             message = _diagnose(name, Path(args.paths[0]), output, args.window, args.until)
             if message is not None:
                 return fail(message)
-    except CheckpointError as e:
+    except FileError as e:
         return fail(str(e))
     print(f"wrote {output}")
     return 0

@@ -1,14 +1,23 @@
-"""The flags of ``bin/sweep.py``: the grid's own, then any train.py flag, shared by every trial."""
+"""``bin/sweep.py``: a grid of runs on Ray (jax_mario.experiments.sweep); its flags are the grid's own, then
+any train.py flag, shared by every trial."""
 
 from __future__ import annotations
 
+import signal
+import sys
 from pathlib import Path
 
 from jax_mario.cli.common import Parser
-from jax_mario.config import add_config_flags
+from jax_mario.config import VARIANTS, add_config_flags
+from jax_mario.experiments import grid
 from jax_mario.experiments.grid import SweepError, grid_record, make_grid, parse_seeds
+from jax_mario.experiments.sweep import (
+    check_address,
+    check_resources,
+    run_grid,
+    start_ray,
+)
 from jax_mario.presets import preset_names
-from jax_mario.variants import VARIANTS
 
 PER_TRIAL = ("variant", "seed", "run_dir")  # the grid sets them
 
@@ -61,3 +70,35 @@ def parse(argv: list[str] | None) -> tuple:
     except (SweepError, ValueError) as e:
         parser.error(str(e))
     return args, trials, grid_record(args.variants, seeds, explicit, args.preset)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM stops the grid as Ctrl-C does: the trials checkpoint
+
+
+def main(argv: list[str] | None = None) -> int:
+    args, trials, record = parse(argv)
+    try:
+        if args.address is not None:
+            check_address(args.address)  # before anything is written
+        grid.claim(Path(args.exp_dir), record)
+        for t in trials:
+            grid.status(t)  # a directory of another config is an error before anything starts
+        ray = start_ray(args.address, None)
+    except SweepError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        check_resources(ray.nodes(), args.cpus_per_trial, args.gpus_per_trial)
+        log = (lambda m: print(m, file=sys.stderr, flush=True))
+        log(f"sweep: {len(trials)} trials in {args.exp_dir} on Ray {ray.__version__} "
+            f"({ray.cluster_resources().get('CPU', 0):g} CPUs, {ray.cluster_resources().get('GPU', 0):g} GPUs)")
+        return run_grid(ray, trials, args.cpus_per_trial, args.gpus_per_trial, args.max_concurrent,
+                        args.max_failures, args.report_every, log)
+    except SweepError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        ray.shutdown()

@@ -115,7 +115,7 @@ def cached_repairs(cache_dir: Path, demo: Demo, count: int, seed: int = SEED, pr
     if saved is not None:
         return saved, True
     repairs = find_repairs(demo, repair_points(len(demo), count), seed, progress=progress)
-    from jax_mario.storage.chunkstore import atomic_write
+    from jax_mario.storage.files import atomic_write
 
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(path, json.dumps({"format": FORMAT, "demo": list(demo.actions), "seed": seed,

@@ -179,7 +179,7 @@ def cached_demo(cache_dir: Path, world: int = 1, stage: int = 1, actions: str = 
         return saved, True
     demo = find_demo(world, stage, actions, reward, frame_skip, progress=progress)
     path.parent.mkdir(parents=True, exist_ok=True)
-    from jax_mario.storage.chunkstore import atomic_write
+    from jax_mario.storage.files import atomic_write
 
     kept = {k: v for k, v in asdict(demo).items() if k != "repairs"}  # repairs keep a cache of their own
     atomic_write(path, json.dumps({"format": FORMAT, **kept}).encode())

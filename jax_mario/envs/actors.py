@@ -18,7 +18,7 @@ from multiprocessing import shared_memory
 
 import numpy as np
 
-KINDS = ("threads", "processes")
+from jax_mario.config import ACTORS
 
 
 class ActorError(RuntimeError):
@@ -211,6 +211,6 @@ class ProcessActors:
 
 def make_actors(kind: str, make_env, n: int, obs_shape=(4, 84, 84)):
     """N environments from ``make_env`` (a picklable callable, for processes) stepped as ``kind``."""
-    if kind not in KINDS:
-        raise ValueError(f"unknown actors {kind!r}: valid choices are {', '.join(map(repr, KINDS))}")
+    if kind not in ACTORS:
+        raise ValueError(f"unknown actors {kind!r}: valid choices are {', '.join(map(repr, ACTORS))}")
     return ThreadActors(make_env, n) if kind == "threads" else ProcessActors(make_env, n, obs_shape)

@@ -26,12 +26,14 @@ import gymnasium as gym
 import numpy as np
 from gym_super_mario_bros import SuperMarioBrosEnv
 
+from jax_mario.config import REWARDS, STAGES, WORLDS
 from jax_mario.envs.actions import ACTION_SETS, action_bytes
-from jax_mario.envs.preprocessing import FRAME_SIZE, downsample, max_pool, paper_frame_reward  # noqa: F401 (re-exported)
-
-REWARDS = ("paper", "package")
-WORLDS = range(1, 9)
-STAGES = range(1, 5)
+from jax_mario.envs.preprocessing import (
+    FRAME_SIZE,
+    downsample,
+    max_pool,
+    paper_frame_reward,
+)
 
 # gym-super-mario-bros' Python-side reward trackers, which the emulator's save states do not hold.
 PACKAGE_TRACKERS = ("_time_last", "_x_position_max", "_score_last", "_coins_last", "_status_last",
@@ -55,7 +57,7 @@ class Snapshot:
 
 def _check_choice(name: str, value, choices) -> None:
     if value not in choices:
-        valid = f"{choices[0]}..{choices[-1]}" if isinstance(choices, range) else ", ".join(map(repr, choices))
+        valid = f"{choices[0]}..{choices[-1]}" if isinstance(choices[0], int) else ", ".join(map(repr, choices))
         raise ValueError(f"invalid {name} {value!r}: valid choices are {valid}")
 
 

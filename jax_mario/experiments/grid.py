@@ -22,11 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario.storage import rundir
 from jax_mario.analysis.episode_stats import flag_counts, from_start
-from jax_mario.storage.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config, config_differences
 from jax_mario.presets import apply_preset
+from jax_mario.storage import rundir
+from jax_mario.storage.files import FileError, atomic_write
 
 RECORD = "sweep.json"
 RECENT = 20  # from-start episodes behind a progress line's "recent max x_pos"
@@ -128,7 +128,7 @@ def status(trial: Trial) -> str:
         return "new"
     try:
         stored = rundir.read_config(run_dir)
-    except CheckpointError as e:
+    except FileError as e:
         raise SweepError(str(e)) from None
     differ = config_differences(stored, trial.config, ("run_dir", *BUDGET))
     if differ:
@@ -161,7 +161,7 @@ def summary(trial: Trial) -> dict:
 def _checkpointed_steps(run_dir: Path) -> int:
     try:
         meta = rundir.checkpoint_meta(run_dir)
-    except CheckpointError:  # read between two writes: the next report has it
+    except FileError:  # read between two writes: the next report has it
         return 0
     return int(meta["step"]) if meta else 0
 

@@ -1,4 +1,4 @@
-"""``bin/sweep.py``: a grid of training runs on Ray, on this machine or a cluster.
+"""A grid of training runs on Ray, on this machine or a cluster (``bin/sweep.py``: jax_mario.cli.sweep).
 
 Why Ray tasks and not Ray Tune: every trial is already a resumable training run whose run
 directory is its whole state (jax_mario.experiments.grid), so Tune's own checkpoints, experiment state
@@ -16,9 +16,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
-import signal
 import socket
-import sys
 import time
 from pathlib import Path
 
@@ -36,7 +34,8 @@ def run_trial(trial: Trial) -> dict:
     runs it where. An exclusive lock on the run directory keeps a retry from writing beside a
     dying attempt. Returns the Trainer's exit code and the trial's status afterwards.
     """
-    from jax_mario.training.trainer import Trainer, reserve_acting_device
+    from jax_mario.training.devices import reserve_acting_device
+    from jax_mario.training.trainer import Trainer
 
     reserve_acting_device()
     run_dir = Path(trial.config.run_dir)
@@ -57,7 +56,10 @@ def run_trial(trial: Trial) -> dict:
             resume = state == "continue"
             trainer = Trainer(grid.resumed_config(trial) if resume else trial.config, run_dir, resume=resume,
                               progress_bar=False, preset=trial.preset)
-            code = trainer.run()
+            outcome = trainer.run()
+            code = outcome.exit_code
+            print(f"-- {outcome.reason} at agent step {outcome.steps} (episode {outcome.episodes})"
+                  + (f": {outcome.detail}" if outcome.detail else ""), flush=True)
         after = grid.status(trial)
         grid.write_trial(run_dir, attempt=attempt, pid=os.getpid(), host=socket.gethostname(), state=after)
         return {"name": trial.name, "exit": code, "status": after}
@@ -172,37 +174,3 @@ def run_grid(ray, trials: list[Trial], cpus: float, gpus: float, max_concurrent:
     for line in failures:
         log(f"failed: {line}")
     return 1 if failures else 0
-
-
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt  # SIGTERM stops the grid as Ctrl-C does: the trials checkpoint
-
-
-def main(argv: list[str] | None = None) -> int:
-    from jax_mario.cli.sweep import parse
-
-    args, trials, record = parse(argv)
-    try:
-        if args.address is not None:
-            check_address(args.address)  # before anything is written
-        grid.claim(Path(args.exp_dir), record)
-        for t in trials:
-            grid.status(t)  # a directory of another config is an error before anything starts
-        ray = start_ray(args.address, None)
-    except SweepError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    previous = signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        check_resources(ray.nodes(), args.cpus_per_trial, args.gpus_per_trial)
-        log = (lambda m: print(m, file=sys.stderr, flush=True))
-        log(f"sweep: {len(trials)} trials in {args.exp_dir} on Ray {ray.__version__} "
-            f"({ray.cluster_resources().get('CPU', 0):g} CPUs, {ray.cluster_resources().get('GPU', 0):g} GPUs)")
-        return run_grid(ray, trials, args.cpus_per_trial, args.gpus_per_trial, args.max_concurrent,
-                        args.max_failures, args.report_every, log)
-    except SweepError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-        ray.shutdown()

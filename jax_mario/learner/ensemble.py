@@ -20,13 +20,10 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
-from jax_mario.storage.checkpoint import load_params
-from jax_mario.storage.chunkstore import CheckpointError
 from jax_mario.learner.networks import Head, head_of, q_network, stacked_members
 
 
@@ -51,21 +48,6 @@ def unstack(params) -> list:
     """The members of a stack, in order (one params pytree: itself alone)."""
     k = stacked_members(params)
     return [params] if k == 0 else [jax.tree.map(lambda x, i=i: x[i], params) for i in range(k)]
-
-
-def load_policy(params_path: Path, num_actions: int | None, dueling: bool | None, ensemble=None):
-    """The params a command plays: ``params_path``'s, or with ``ensemble`` (paths) the stack of them and
-    every listed file's. CheckpointError, one line, for a file that is not the same network."""
-    params = load_params(params_path, num_actions, dueling)
-    if not ensemble:
-        return params
-    members = unstack(params)
-    for path in ensemble:
-        members += unstack(load_params(Path(path), num_actions, dueling))
-    try:
-        return stack(members)
-    except ValueError as e:
-        raise CheckpointError(f"--ensemble: {e}") from None
 
 
 def mean_q(apply_fn):

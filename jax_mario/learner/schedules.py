@@ -3,8 +3,8 @@
 The paper's code multiplies epsilon by 0.99 after every learning update, with a
 floor of 0.02, so exploration is about gone after some 400 updates (two episodes):
 ``"paper"`` reproduces that; ``"linear"`` is the usual Atari DQN alternative.
-Apart from the epsilon-greedy policy (jax_mario.learner.policy, JAX) so that a config names
-the schedules, and the loop computes epsilon, without loading JAX.
+Apart from the epsilon-greedy policy (jax_mario.learner.policy, JAX), so that the loop computes
+epsilon without loading JAX.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 from typing import Callable
 
-SCHEDULES = ("paper", "linear")
+SCHEDULES = ("paper", "linear")  # jax_mario.config.SCHEDULES, which must match (tests/test_config.py)
 
 
 def paper_epsilon(t: int, start: float = 1.0, end: float = 0.02, decay: float = 0.99) -> float:

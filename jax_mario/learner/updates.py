@@ -26,9 +26,10 @@ import optax
 from flax import struct
 from flax.training import train_state
 
-from jax_mario.replay.batch import Batch
 from jax_mario.learner.networks import init_params, q_network
-from jax_mario.variants import VARIANTS
+from jax_mario.replay.batch import Batch
+
+VARIANTS = ("dqn", "dqn-target", "ddqn")  # jax_mario.config.VARIANTS, which must match (tests/test_config.py)
 
 
 class LearnerState(train_state.TrainState):

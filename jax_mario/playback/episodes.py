@@ -21,8 +21,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jax_mario.learner.policy import make_policy
 from jax_mario.learner.ensemble import q_values
+from jax_mario.learner.policy import make_policy
 
 RECORD_FORMATS = (".gif", ".mp4")
 NES_FPS = 60

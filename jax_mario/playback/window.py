@@ -33,7 +33,9 @@ class Window:
 
     def __init__(self, caption: str = "jax-mario", fps: float = NES_FPS, scale: int = SCALE):
         check_display()
-        from nes_py._image_viewer import ImageViewer  # pyglet, imported only when a window is wanted
+        from nes_py._image_viewer import (
+            ImageViewer,  # pyglet, imported only when a window is wanted
+        )
 
         self.viewer = ImageViewer(caption, 240 * scale, 256 * scale)
         self.period = 1.0 / fps

@@ -33,7 +33,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from jax_mario.starts.frontier import NoRestarts
+from jax_mario.starts.level_start import LevelStart
 
 
 def moved_back(tau: int, outcomes: list, window: int, rate: float, stride: int) -> int:
@@ -51,7 +51,7 @@ class Start:
     tau: int | None = None
 
 
-class BackwardRestarts(NoRestarts):
+class BackwardRestarts(LevelStart):
     """The curriculum's position, the outcomes at it and each environment's start (see the module doc)."""
 
     def __init__(self, demo_actions: list, num_envs: int, prob: float, seed: int, first: int = 10,

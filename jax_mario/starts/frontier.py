@@ -45,7 +45,8 @@ The actors cache each cell's native save state (``MarioEnv.snapshot``), so a ret
 one ``load_state`` (about 30 us); after a resume the cache is empty and the first return to
 a cell replays its path. Both ways give the same state, so a resumed run stays exact.
 
-Host-side numpy only; the Trainer composes :class:`FrontierRestarts` or :class:`NoRestarts`.
+Host-side numpy only; jax_mario.training.build.make_starts composes :class:`FrontierRestarts`, a
+:class:`jax_mario.starts.level_start.LevelStart` with an archive.
 """
 
 from __future__ import annotations
@@ -54,8 +55,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-KINDS = ("none", "frontier", "backward")  # backward: jax_mario.starts.backward, over a demonstration
-WEIGHTS = ("count", "difficulty", "failures")
+from jax_mario.config import RESTART_WEIGHTS
+from jax_mario.starts.level_start import LevelStart
+
 # Per from-start episode: a failure's weight halves in about 69 of them (some 14,000 agent steps of
 # the flag preset, whose episodes average ~100 steps and half start elsewhere), so the weights
 # forget a wall soon after the policy passes it.
@@ -113,8 +115,8 @@ class Archive:
     def __init__(self, cell_width: int, weights: str = "count", reach: int = 256):
         if cell_width < 1:
             raise ValueError(f"invalid cell width {cell_width}: must be >= 1")
-        if weights not in WEIGHTS:
-            raise ValueError(f"unknown cell weights {weights!r}: valid choices are {', '.join(map(repr, WEIGHTS))}")
+        if weights not in RESTART_WEIGHTS:
+            raise ValueError(f"unknown cell weights {weights!r}: valid choices are {', '.join(map(repr, RESTART_WEIGHTS))}")
         self.cell_width, self.weights, self.reach = cell_width, weights, reach
         self.cells: dict[int, Cell] = {}
         self.failures: dict[int, float] = {}
@@ -182,29 +184,7 @@ class Archive:
         self.failures = {int(j): float(f) for j, f in state.get("failures", [])}  # none in older runs
 
 
-class NoRestarts:
-    """Every episode starts at the level start (the paper)."""
-
-    def after_step(self, actors, i: int, actions: list, x_pos: int, ended: bool, flag: bool = False) -> None:
-        pass
-
-    def start(self, actors, i: int):
-        """``(obs, info)`` of the archived state the next episode of environment i starts from,
-        or None for the level start (the actors reset it already)."""
-        return None
-
-    def path(self, i: int) -> list:
-        """Actions from the level start to the start of environment i's episode under way."""
-        return []
-
-    def state(self) -> dict:
-        return {}
-
-    def load_state(self, state: dict) -> None:
-        pass
-
-
-class FrontierRestarts(NoRestarts):
+class FrontierRestarts(LevelStart):
     """The archive, the per-environment save points and the draw of each episode's start."""
 
     def __init__(self, num_envs: int, prob: float, cell_width: int, every: int, seed: int,
@@ -276,17 +256,3 @@ class FrontierRestarts(NoRestarts):
         self.archive.load_state(state["archive"])
         self.streams = [Stream(**s) for s in state["streams"]]
         self.rng.bit_generator.state = state["rng"]
-
-
-def make_restarts(kind: str, num_envs: int, prob: float, cell_width: int, every: int, seed: int,
-                  weights: str = "count", reach: int = 256):
-    """The restarts a config names: ``none`` (the level start) or ``frontier``, its cells drawn
-    by ``weights`` (``count``: Go-Explore's; ``difficulty``: Florensa et al.'s, and ``failures``:
-    Salimans & Chen's, both with ``reach``)."""
-    if kind not in KINDS:
-        raise ValueError(f"unknown restarts {kind!r}: valid choices are {', '.join(map(repr, KINDS))}")
-    if kind == "none":
-        return NoRestarts()
-    if kind == "backward":
-        raise ValueError("backward restarts need a demonstration: jax_mario.training.build.make_starts builds them")
-    return FrontierRestarts(num_envs, prob, cell_width, every, seed, weights, reach)

@@ -25,9 +25,9 @@ import jax
 import numpy as np
 from flax import serialization, traverse_util
 
-from jax_mario.storage import chunkstore
-from jax_mario.storage.chunkstore import CheckpointError, atomic_write  # noqa: F401 (defined there, used elsewhere too)
 from jax_mario.learner.networks import head_of, init_params, stacked_members
+from jax_mario.storage import chunkstore
+from jax_mario.storage.files import FileError, atomic_write
 
 FORMAT = 2  # 1: the arrays as npy files in the step directory, still read
 CHUNKS = "chunks"  # checkpoint/chunks/: every checkpoint's array chunks, shared between them
@@ -37,18 +37,18 @@ def _read(path: Path) -> bytes:
     try:
         return Path(path).read_bytes()
     except FileNotFoundError:
-        raise CheckpointError(f"{path}: no such file") from None
+        raise FileError(f"{path}: no such file") from None
     except OSError as e:
-        raise CheckpointError(f"{path}: cannot read ({e.strerror})") from None
+        raise FileError(f"{path}: cannot read ({e.strerror})") from None
 
 
 def _restore_msgpack(path: Path) -> dict:
     try:
         return serialization.msgpack_restore(_read(path))
-    except CheckpointError:
+    except FileError:
         raise
     except Exception:
-        raise CheckpointError(f"{path}: not a msgpack file, or truncated") from None
+        raise FileError(f"{path}: not a msgpack file, or truncated") from None
 
 
 _OUTPUT_LAYERS = ("Dense_1/kernel", "Dense_1/bias", "advantage/kernel", "advantage/bias")
@@ -73,27 +73,27 @@ def head_mismatch(found: bool | None, wanted: bool | None) -> str | None:
 
 
 def check_like(path: Path, template, restored, what: str) -> None:
-    """Raise CheckpointError unless ``restored`` has the keys and shapes of ``template``."""
+    """Raise FileError unless ``restored`` has the keys and shapes of ``template``."""
     want = traverse_util.flatten_dict(serialization.to_state_dict(template), sep="/")
     if not isinstance(restored, dict):
-        raise CheckpointError(f"{path}: does not hold {what}")
+        raise FileError(f"{path}: does not hold {what}")
     got = traverse_util.flatten_dict(restored, sep="/")
     missing, extra = sorted(set(want) - set(got)), sorted(set(got) - set(want))
     # The other head shows as dozens of missing and unexpected keys: name the cause instead.
     mismatch = head_mismatch(_head_in(got), _head_in(want))
     if mismatch:
-        raise CheckpointError(f"{path}: {mismatch}")
+        raise FileError(f"{path}: {mismatch}")
     if missing or extra:
-        raise CheckpointError(f"{path}: not {what} (missing {missing[:3]}, unexpected {extra[:3]})")
+        raise FileError(f"{path}: not {what} (missing {missing[:3]}, unexpected {extra[:3]})")
     for key, value in want.items():
         shape, dtype = np.shape(value), getattr(value, "dtype", None)
         if np.shape(got[key]) != shape:
-            raise CheckpointError(
+            raise FileError(
                 f"{path}: {key} has shape {np.shape(got[key])}, but {what} needs {shape}"
                 + (" (another action count?)" if key.endswith(_OUTPUT_LAYERS) else "")
             )
         if dtype is not None and np.asarray(got[key]).dtype != dtype:
-            raise CheckpointError(f"{path}: {key} has dtype {np.asarray(got[key]).dtype}, expected {dtype}")
+            raise FileError(f"{path}: {key} has dtype {np.asarray(got[key]).dtype}, expected {dtype}")
 
 
 # -- params export ----------------------------------------------------------------------
@@ -117,13 +117,13 @@ def load_params(path: Path, num_actions: int | None = None, dueling: bool | None
         found, found_dueling = head_of(restored)
         members = stacked_members(restored)
     except (ValueError, TypeError):
-        raise CheckpointError(f"{path}: does not hold Q-network params "
+        raise FileError(f"{path}: does not hold Q-network params "
                               "(no params/Dense_1 or params/advantage)") from None
     mismatch = head_mismatch(found_dueling, dueling)
     if mismatch:
-        raise CheckpointError(f"{path}: {mismatch}")
+        raise FileError(f"{path}: {mismatch}")
     if num_actions is not None and found != num_actions:
-        raise CheckpointError(f"{path}: params are for {found} actions, but the action set has {num_actions}")
+        raise FileError(f"{path}: params are for {found} actions, but the action set has {num_actions}")
     template = jax.eval_shape(functools.partial(init_params, num_actions=found, dueling=found_dueling),
                               jax.random.key(0))
     what = f"{'dueling ' if found_dueling else ''}Q-network params for {found} actions"
@@ -194,7 +194,7 @@ def save_checkpoint(run_dir: Path, step: int, learner, replay, progress: dict, a
     ``progress`` is JSON-able loop state; ``arrays`` are further numpy arrays to keep;
     ``acting_params``, when given, the params actors act on if they differ from the learner's.
     Chunks already on disk are not written again, and those the buffer did not write since
-    the last checkpoint of this process not even hashed. Raises CheckpointError (the previous
+    the last checkpoint of this process not even hashed. Raises FileError (the previous
     checkpoint kept, this one's partial files removed) when a write fails, e.g. a full disk.
     """
     root = Path(run_dir) / "checkpoint"
@@ -227,14 +227,14 @@ def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
 
     Returns ``{"learner": LearnerState, "acting": params or None, "progress": dict, "step": int,
     "arrays": dict}``; ``acting`` is None when the checkpoint has none (a sequential loop). Raises
-    CheckpointError naming the file when anything is missing, truncated or mismatched. Reads
+    FileError naming the file when anything is missing, truncated or mismatched. Reads
     format 2 (arrays in checkpoint/chunks, every chunk's digest checked) and format 1 (npy files
     in the step directory).
     """
     root = Path(run_dir) / "checkpoint"
     latest = root / "latest"
     if not latest.exists():
-        raise CheckpointError(f"{latest}: no checkpoint found in {run_dir}")
+        raise FileError(f"{latest}: no checkpoint found in {run_dir}")
     folder = root / _read(latest).decode().strip()
     if not folder.exists() and folder.with_name(folder.name + ".old").exists():
         folder = folder.with_name(folder.name + ".old")  # killed while saving the same step again
@@ -243,9 +243,9 @@ def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
         meta = json.loads(_read(meta_path))
         step, progress, rmeta = meta["step"], meta["progress"], meta["replay"]
     except (ValueError, KeyError, TypeError):
-        raise CheckpointError(f"{meta_path}: not a checkpoint's progress file, or truncated") from None
+        raise FileError(f"{meta_path}: not a checkpoint's progress file, or truncated") from None
     if meta.get("format") not in (1, FORMAT):
-        raise CheckpointError(f"{meta_path}: checkpoint format {meta.get('format')}, this code reads 1 and {FORMAT}")
+        raise FileError(f"{meta_path}: checkpoint format {meta.get('format')}, this code reads 1 and {FORMAT}")
 
     learner_path = folder / "learner.msgpack"
     restored = _restore_msgpack(learner_path)
@@ -267,7 +267,7 @@ def load_checkpoint(run_dir: Path, learner_template, replay) -> dict:
     try:
         replay.load_state(replay_arrays, rmeta)
     except (ValueError, KeyError) as e:
-        raise CheckpointError(f"{folder}: the replay buffer does not match: {e}") from None
+        raise FileError(f"{folder}: the replay buffer does not match: {e}") from None
     arrays = {key: load(f"array_{key}") for key in meta.get("arrays", [])}
     if manifest is not None:  # the buffer now holds exactly what the manifest describes: the next save's hint
         mark = replay.write_mark() if hasattr(replay, "write_mark") else None
@@ -282,11 +282,11 @@ def _chunk_loader(folder: Path, chunks: Path):
         manifest = json.loads(_read(path))
         entries = manifest["arrays"]
     except (ValueError, KeyError, TypeError):
-        raise CheckpointError(f"{path}: not a checkpoint's manifest, or truncated") from None
+        raise FileError(f"{path}: not a checkpoint's manifest, or truncated") from None
 
     def load(stem: str) -> np.ndarray:
         if stem not in entries:
-            raise CheckpointError(f"{path}: names no array {stem}")
+            raise FileError(f"{path}: names no array {stem}")
         return chunkstore.read_array(chunks, stem, entries[stem])
 
     return load, manifest
@@ -296,6 +296,6 @@ def _load_npy(path: Path) -> np.ndarray:
     try:
         return np.load(path, allow_pickle=False)
     except FileNotFoundError:
-        raise CheckpointError(f"{path}: no such file") from None
+        raise FileError(f"{path}: no such file") from None
     except (ValueError, OSError, EOFError):
-        raise CheckpointError(f"{path}: not an npy file, or truncated") from None
+        raise FileError(f"{path}: not an npy file, or truncated") from None

@@ -9,7 +9,7 @@ chunk rows and the ordered chunks (file, digest, bytes). Pure numpy, hashlib and
 
 Saving is planned first (what to write, and how many bytes) and written second, so that
 a failed write can say what the checkpoint needed. Reading checks every chunk's size,
-digest, header, dtype and shape: a damaged chunk raises :class:`CheckpointError` naming
+digest, header, dtype and shape: a damaged chunk raises :class:`FileError` naming
 the file, never a partial array.
 """
 
@@ -25,36 +25,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from jax_mario.storage.files import FileError, atomic_write, fsync_dir
+
 CHUNK_BYTES = 8 << 20  # rows per chunk: 8 MiB of them ...
 MAX_CHUNK_ROWS = 1 << 16  # ... but no more than this: a narrow per-transition array (4 bytes a row)
 # would otherwise be a single 4 MB chunk, rewritten whole by every checkpoint for a few new rows.
 DIGEST_SIZE = 16
 _NAME = re.compile(r"^[A-Za-z0-9_]+$")
-
-
-class CheckpointError(Exception):
-    """A params file or checkpoint that is missing, truncated or does not match."""
-
-
-def fsync_dir(path: Path) -> None:
-    """Make renames and new files in ``path`` durable."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file, fsync, rename."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
 
 
 def latest_name(root: Path) -> str | None:
@@ -189,7 +166,7 @@ def commit(root: Path, name: str, chunks: Path, writes: list, small: dict) -> No
     """Write a checkpoint ``root/name``: the new chunks (fsynced, renamed, the folder fsynced),
     then ``name.tmp`` with the ``small`` files in their order, renamed ``name``, then
     ``root/latest`` naming it. On an OSError undo what is not the latest checkpoint
-    and raise CheckpointError saying what could not be written and what this one needed."""
+    and raise FileError saying what could not be written and what this one needed."""
     tmp, final, aside = root / (name + ".tmp"), root / name, root / (name + ".old")
     needed = sum(w.nbytes for w in writes) + sum(len(data) for data in small.values())
     written, current, published = [], chunks, False
@@ -224,7 +201,7 @@ def commit(root: Path, name: str, chunks: Path, writes: list, small: dict) -> No
             for path in written:
                 path.unlink(missing_ok=True)
                 path.with_name(path.name + ".tmp").unlink(missing_ok=True)
-        raise CheckpointError(f"{e.filename or current}: cannot write ({e.strerror or e}); this checkpoint "
+        raise FileError(f"{e.filename or current}: cannot write ({e.strerror or e}); this checkpoint "
                               f"needed {needed:,} bytes, the previous one is kept") from None
     shutil.rmtree(aside, ignore_errors=True)
 
@@ -246,13 +223,13 @@ def _read_chunk(path: Path, chunk: dict) -> bytes:
     try:
         data = path.read_bytes()
     except FileNotFoundError:
-        raise CheckpointError(f"{path}: no such file (a chunk of the checkpoint)") from None
+        raise FileError(f"{path}: no such file (a chunk of the checkpoint)") from None
     except OSError as e:
-        raise CheckpointError(f"{path}: cannot read ({e.strerror})") from None
+        raise FileError(f"{path}: cannot read ({e.strerror})") from None
     if len(data) != chunk["bytes"]:
-        raise CheckpointError(f"{path}: truncated or damaged: {len(data)} bytes, the manifest says {chunk['bytes']}")
+        raise FileError(f"{path}: truncated or damaged: {len(data)} bytes, the manifest says {chunk['bytes']}")
     if hashlib.blake2b(data, digest_size=DIGEST_SIZE).hexdigest() != chunk["digest"]:
-        raise CheckpointError(f"{path}: damaged: its blake2b digest does not match the manifest")
+        raise FileError(f"{path}: damaged: its blake2b digest does not match the manifest")
     return data
 
 
@@ -264,10 +241,10 @@ def _parse_npy(path: Path, data: bytes, dtype: np.dtype, shape: tuple[int, ...])
         read_header = {(1, 0): fmt.read_array_header_1_0, (2, 0): fmt.read_array_header_2_0}[version]
         got_shape, fortran, got_dtype = read_header(f)
     except (ValueError, SyntaxError, EOFError, KeyError):
-        raise CheckpointError(f"{path}: not an npy file") from None
+        raise FileError(f"{path}: not an npy file") from None
     if fortran or got_dtype != dtype or tuple(got_shape) != shape or len(data) - f.tell() != dtype.itemsize * int(
             np.prod(shape, dtype=np.int64)):
-        raise CheckpointError(f"{path}: holds {got_dtype}{list(got_shape)}, the manifest says {dtype}{list(shape)}")
+        raise FileError(f"{path}: holds {got_dtype}{list(got_shape)}, the manifest says {dtype}{list(shape)}")
     return np.frombuffer(data, dtype, offset=f.tell()).reshape(shape)
 
 
@@ -277,10 +254,10 @@ def read_array(folder: Path, name: str, entry: dict) -> np.ndarray:
         dtype, shape, rows = np.dtype(entry["dtype"]), tuple(entry["shape"]), entry["chunk_rows"]
         chunks = entry["chunks"]
     except (KeyError, TypeError, ValueError):
-        raise CheckpointError(f"{folder}: the manifest's entry for {name} is damaged") from None
+        raise FileError(f"{folder}: the manifest's entry for {name} is damaged") from None
     bounds = chunk_bounds(shape[0], rows) if shape else [(0, 1)]
     if len(chunks) != len(bounds):
-        raise CheckpointError(f"{folder}: the manifest lists {len(chunks)} chunks for {name}, "
+        raise FileError(f"{folder}: the manifest lists {len(chunks)} chunks for {name}, "
                               f"its shape needs {len(bounds)}")
     out = np.empty(shape, dtype)
     for chunk, (start, stop) in zip(chunks, bounds):

@@ -22,8 +22,8 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
-from jax_mario.storage.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config
+from jax_mario.storage.files import FileError, atomic_write
 
 CSV_COLUMNS = ("episode", "agent_steps", "wall_seconds", "reward", "max_x_pos", "end_x_pos", "flag_get", "length",
                "epsilon", "mean_loss", "mean_q", "mean_abs_td", "steps_per_s", "start_x_pos", "restarted")
@@ -100,7 +100,7 @@ def read_best(run_dir: Path, which: str = "best") -> dict | None:
 
 def read_preset(run_dir: Path) -> str | None:
     """config.json's top-level ``preset`` key (None for a run without one)."""
-    read_config(run_dir)  # a one-line CheckpointError for a broken config.json
+    read_config(run_dir)  # a one-line FileError for a broken config.json
     return json.loads((Path(run_dir) / "config.json").read_text()).get("preset")
 
 
@@ -108,17 +108,17 @@ def read_config(run_dir: Path) -> Config:
     """The Config a run was started with, from its config.json (its ``preset`` key is only a record)."""
     path = Path(run_dir) / "config.json"
     if not path.exists():
-        raise CheckpointError(f"{path}: no such file (is {run_dir} a run directory?)")
+        raise FileError(f"{path}: no such file (is {run_dir} a run directory?)")
     try:
         return Config.from_dict(json.loads(path.read_text())["config"])
     except (ValueError, KeyError, TypeError) as e:
-        raise CheckpointError(f"{path}: not a run's config ({e})") from None
+        raise FileError(f"{path}: not a run's config ({e})") from None
 
 
 def checkpoint_meta(run_dir: Path) -> dict | None:
     """The newest checkpoint's progress.json (``step``: agent steps, ``progress``: the loop's
     state, its ``wall`` the training seconds), or None when the run has no checkpoint; a
-    CheckpointError for one that cannot be read (a run read between two writes, say)."""
+    FileError for one that cannot be read (a run read between two writes, say)."""
     latest = Path(run_dir) / "checkpoint" / "latest"
     if not latest.exists():
         return None
@@ -126,7 +126,7 @@ def checkpoint_meta(run_dir: Path) -> dict | None:
     try:
         return json.loads(path.read_text())
     except (OSError, ValueError) as e:
-        raise CheckpointError(f"{path}: cannot read the checkpoint's progress ({e})") from None
+        raise FileError(f"{path}: cannot read the checkpoint's progress ({e})") from None
 
 
 def trained_so_far(run_dir: Path) -> tuple[int, float]:
@@ -170,7 +170,7 @@ def episode_log(run_dir: Path, keep_rows: int | None = None) -> CsvLog:
 
 def _read_csv(path: Path, columns: tuple[str, ...], run_dir: Path) -> dict:
     if not path.exists():
-        raise CheckpointError(f"{path}: no such file (is {run_dir} a run directory?)")
+        raise FileError(f"{path}: no such file (is {run_dir} a run directory?)")
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     # Logs written before frontier restarts lack their columns: every episode began at the level start.
@@ -193,10 +193,10 @@ def read_episodes(run_dir: Path, until: int | None = None) -> dict:
 
 def read_evaluations(run_dir: Path, until: int | None = None) -> dict:
     """evaluations.csv (written with --eval-every) as columns of floats (with ``until``, the
-    evaluations at or before that agent step); CheckpointError without one."""
+    evaluations at or before that agent step); FileError without one."""
     path = Path(run_dir) / "evaluations.csv"
     if not path.exists():
-        raise CheckpointError(f"{path}: no such file (the run was trained without --eval-every?)")
+        raise FileError(f"{path}: no such file (the run was trained without --eval-every?)")
     return until_step(_read_csv(path, EVAL_COLUMNS, run_dir), until)
 
 

@@ -14,9 +14,10 @@ import json
 import shutil
 from pathlib import Path
 
-from jax_mario.storage import rundir
-from jax_mario.storage.chunkstore import CheckpointError, atomic_write
 from jax_mario.config import Config
+from jax_mario.storage import rundir
+from jax_mario.storage.files import FileError, atomic_write
+
 
 def config_path(params_path: Path) -> Path:
     """Where a params file's config lives: beside it, the same name with .json."""
@@ -24,7 +25,7 @@ def config_path(params_path: Path) -> Path:
 
 
 def read_model_config(params_path: Path) -> Config | None:
-    """The config beside a params file, or None for a bare one. CheckpointError for a broken one.
+    """The config beside a params file, or None for a bare one. FileError for a broken one.
 
     Params a run kept with an evaluation's row beside them (best.msgpack and best.json, clear.msgpack,
     snapshots/clear-STEP.msgpack) play with the config of the run whose directory holds them."""
@@ -39,21 +40,21 @@ def read_model_config(params_path: Path) -> Config | None:
                 return rundir.read_config(run)
         return Config.from_dict(record["config"])
     except (ValueError, KeyError, TypeError) as e:
-        raise CheckpointError(f"{path}: not a model's config ({e})") from None
+        raise FileError(f"{path}: not a model's config ({e})") from None
 
 
 def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = ()) -> dict:
     """Copy run ``which`` params (``last``, ``best`` or ``clear``) to ``out`` and write its config beside
     it; the record written. With ``ensemble``, params files of the same network (snapshots of the run),
     ``out`` is the stack of them all, run's first (jax_mario.learner.ensemble), and the record lists each with
-    the evaluation row beside it, if any. CheckpointError when the run has no such params or a member
+    the evaluation row beside it, if any. FileError when the run has no such params or a member
     is another network."""
     run_dir, out = Path(run_dir), Path(out)
     source = run_dir / rundir.PARAMS_FILES[which]
     if not source.exists():
-        raise CheckpointError(f"{source}: no such file"
+        raise FileError(f"{source}: no such file"
                               + (f" ({rundir.MISSING[which]})" if which in rundir.MISSING else ""))
-    config = rundir.read_config(run_dir)  # a one-line CheckpointError for a run without a readable config
+    config = rundir.read_config(run_dir)  # a one-line FileError for a run without a readable config
     record = json.loads((run_dir / "config.json").read_text())
     chosen = rundir.read_best(run_dir, which) if which != "last" else None
     steps = chosen["agent_steps"] if chosen else rundir.trained_so_far(run_dir)[0]
@@ -61,7 +62,6 @@ def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = ()) -> d
     out.parent.mkdir(parents=True, exist_ok=True)
     if ensemble:
         from jax_mario.storage.checkpoint import save_params
-        from jax_mario.learner.ensemble import load_policy
 
         save_params(out, load_policy(source, None, config.dueling, ensemble))
         record["model"]["ensemble"] = [{"path": str(p), "chosen_by": _evaluation_row(Path(p))} for p in ensemble]
@@ -86,28 +86,19 @@ def _is_row(record) -> bool:
     return isinstance(record, dict) and "agent_steps" in record and "config" not in record
 
 
-def export_main(argv: list[str] | None = None) -> int:
-    """bin/export.py: a run's params as a shipped agent."""
-    from jax_mario.cli.common import Parser, fail
+def load_policy(params_path: Path, num_actions: int | None, dueling: bool | None, ensemble=None):
+    """The params a command plays: ``params_path``'s, or with ``ensemble`` (paths) the stack of them and
+    every listed file's. FileError, one line, for a file that is not the same network."""
+    from jax_mario.learner.ensemble import stack, unstack
+    from jax_mario.storage.checkpoint import load_params
 
-    parser = Parser(prog="export.py", description="Copy a run's params to a file of their own, with the config "
-                    "they need beside it as JSON (bin/evaluate.py plays it).")
-    parser.add_argument("run_dir", metavar="RUN_DIR", help="a run directory")
-    parser.add_argument("--params", choices=tuple(rundir.PARAMS_FILES), default="best",
-                        help="its best evaluation's params (best.msgpack), its latest greedy clear's "
-                        "(clear.msgpack) or its last (default best)")
-    parser.add_argument("--ensemble", nargs="+", metavar="PARAMS", help="params files of the same network "
-                        "(the run's snapshots) to stack with them: the agent plays their mean Q-values "
-                        "(jax_mario.learner.ensemble)")
-    parser.add_argument("--out", required=True, metavar="FILE.msgpack", help="where to write them")
-    args = parser.parse_args(argv)
-    if Path(args.out).suffix != ".msgpack":
-        parser.error(f"invalid --out {args.out}: the params file's name ends in .msgpack")
+    params = load_params(params_path, num_actions, dueling)
+    if not ensemble:
+        return params
+    members = unstack(params)
+    for path in ensemble:
+        members += unstack(load_params(Path(path), num_actions, dueling))
     try:
-        record = export(Path(args.run_dir), args.params, Path(args.out), [Path(p) for p in args.ensemble or ()])
-    except CheckpointError as e:
-        return fail(str(e))
-    print(f"{args.out} (and {config_path(Path(args.out))}): {args.params} params of {args.run_dir}, "
-          f"{record['model']['agent_steps']} agent steps"
-          + (f", stacked with {len(args.ensemble)} more" if args.ensemble else ""))
-    return 0
+        return stack(members)
+    except ValueError as e:
+        raise FileError(f"--ensemble: {e}") from None

@@ -8,14 +8,14 @@ import dataclasses
 from pathlib import Path
 
 from jax_mario.config import Config
-from jax_mario.envs.corridor import Corridor
 from jax_mario.demo.search import Demo, DemoError, cached_demo
-from jax_mario.replay.demonstration import DemoReplay, fill_store
+from jax_mario.envs.corridor import Corridor
 from jax_mario.envs.mario import make_env
+from jax_mario.replay.buffer import ReplayBuffer
+from jax_mario.replay.demonstration import DemoReplay, fill_store
 from jax_mario.replay.frames import FrameReplayBuffer
 from jax_mario.replay.prioritized import PrioritizedReplay
-from jax_mario.replay.buffer import ReplayBuffer
-from jax_mario.starts.frontier import make_restarts
+from jax_mario.starts.level_start import LevelStart
 
 
 def make_environment(config: Config, render_mode: str | None = None, sticky: float = 0.0):
@@ -88,13 +88,18 @@ def make_replay(config: Config, obs_shape: tuple[int, ...], demo: Demo | None = 
 
 
 def make_starts(config: Config, demo: Demo | None = None):
-    """Where a config's episodes start: the level start, the frontier archive, or the backward
-    curriculum over the demonstration (jax_mario.starts.backward)."""
+    """Where a config's episodes start: the level start (the paper), the frontier archive of save
+    states (Go-Explore, jax_mario.starts.frontier) or the backward curriculum over the demonstration
+    (Salimans & Chen 2018, jax_mario.starts.backward)."""
     if config.restarts == "backward":
         from jax_mario.starts.backward import BackwardRestarts
 
         return BackwardRestarts(demo.actions, config.num_envs, config.restart_prob, config.seed, config.backward_first,
                                 config.backward_stride, config.backward_rate, config.backward_window,
                                 config.backward_spread)
-    return make_restarts(config.restarts, config.num_envs, config.restart_prob, config.restart_cell,
-                         config.restart_every, config.seed, config.restart_weights, config.restart_reach)
+    if config.restarts == "frontier":
+        from jax_mario.starts.frontier import FrontierRestarts
+
+        return FrontierRestarts(config.num_envs, config.restart_prob, config.restart_cell, config.restart_every,
+                                config.seed, config.restart_weights, config.restart_reach)
+    return LevelStart()

@@ -29,14 +29,14 @@ from pathlib import Path
 
 import jax
 
+from jax_mario.config import Config
+from jax_mario.learner.ensemble import q_values
+from jax_mario.playback.episodes import episode_rngs, play, summarize
 from jax_mario.storage import rundir
 from jax_mario.storage.checkpoint import save_params
-from jax_mario.storage.chunkstore import atomic_write
+from jax_mario.storage.files import atomic_write
+from jax_mario.storage.rundir import BEST, BEST_ROW, CLEAR, CLEAR_ROW
 from jax_mario.training.build import make_environment
-from jax_mario.config import Config
-from jax_mario.playback.episodes import episode_rngs, play, summarize
-from jax_mario.learner.ensemble import q_values
-from jax_mario.storage.rundir import BEST, BEST_ROW, CLEAR, CLEAR_ROW, read_best  # noqa: F401 (read_best: its public face)
 
 # The streams of the evaluation draws: during training (with the step), and the fresh ones of a
 # chosen snapshot, which must not reuse the episodes that chose it.

@@ -1,4 +1,5 @@
-"""The training loop of the paper's Algorithms 1 and 3, with exact resume.
+"""The training loop of the paper's Algorithms 1 and 3, with exact resume: the Trainer runs an Agent
+(jax_mario.training.agent) over the environments, as Dopamine's Runner runs its agent.
 
 Per agent step, as the paper's code: act epsilon-greedily, step the environment,
 store the transition, then (once the buffer holds ``learning_starts`` transitions and
@@ -13,7 +14,8 @@ asynchronous) runs while the environments step. Both are deterministic.
 Stops at ``episodes`` or ``total_steps``, whichever comes first, writing a checkpoint
 every ``checkpoint_every`` agent steps and at the end. Ctrl-C or SIGTERM stops at the
 next step boundary with a checkpoint. The loop's own state (:class:`Progress`) is
-saved with every checkpoint, so a resumed run continues bit for bit on the CPU.
+saved with every checkpoint, so a resumed run continues bit for bit on the CPU. The Trainer says
+nothing to the user: :meth:`Trainer.run` returns an :class:`Outcome`, which the command line words.
 """
 
 from __future__ import annotations
@@ -24,54 +26,61 @@ import signal
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
-import jax
 import numpy as np
 from tensorboardX import SummaryWriter
 
-from jax_mario.storage import checkpoint, rundir
-from jax_mario.envs.actors import ActorError, make_actors
-from jax_mario.training.build import demo_cache, make_demo, make_environment, make_replay, make_starts
 from jax_mario.config import Config
-from jax_mario.training.evaluation import make_evaluation
-from jax_mario.training.devices import acting_device, reserve_acting_device  # noqa: F401 (bin/ and tests import it here)
-from jax_mario.learner.policy import make_stepped_policy
-from jax_mario.replay.batch import stack
-from jax_mario.learner.updates import create_state, pretrain, update, update_many
-from jax_mario.training.state import METRICS, Episode, Progress, all_finite, episode_row, metric_rows
-from jax_mario.training.progress_bar import ProgressBar
-from jax_mario.learner.schedules import epsilon_at, make_schedule
+from jax_mario.envs.actors import ActorError, make_actors
 from jax_mario.envs.sticky import sticky
+from jax_mario.storage import checkpoint, rundir
+from jax_mario.storage.files import FileError
+from jax_mario.training.agent import Agent
+from jax_mario.training.build import (
+    demo_cache,
+    make_demo,
+    make_environment,
+    make_replay,
+    make_starts,
+)
+from jax_mario.training.evaluation import make_evaluation
+from jax_mario.training.progress_bar import ProgressBar
+from jax_mario.training.state import Episode, Progress, episode_row
 
 
-def make_learner(config: Config, key, num_actions: int):
-    """A fresh learner state with a config's settings (the margin loss only with a demonstration)."""
-    return create_state(key, num_actions, config.variant, config.lr, config.gamma, config.target_every,
-                        config.huber_delta, dueling=config.dueling, margin=config.demo_margin,
-                        margin_weight=config.demo_margin_weight if config.demo != "none" else 0.0)
+class Outcome(NamedTuple):
+    """How a run ended: ``done`` (its budget spent), ``signal`` (SIGINT or SIGTERM, with a checkpoint),
+    ``nonfinite`` (the loss went NaN or infinite; the last good checkpoint kept), ``actor`` (an
+    environment's process died; checkpointed) or ``file`` (a checkpoint could not be written; the
+    previous one kept). ``detail`` names the signal or the error."""
+
+    reason: str
+    steps: int
+    episodes: int
+    updates: int
+    wall: float
+    detail: str = ""
+
+    @property
+    def exit_code(self) -> int:
+        """0 done or stopped by a signal with a checkpoint, 1 a run-time error."""
+        return 0 if self.reason in ("done", "signal") else 1
 
 
 class Trainer:
-    """Owns a run's pieces; :meth:`run` trains until a budget is spent or a signal arrives."""
+    """Owns a run's pieces; :meth:`run` trains until a budget is spent or a signal arrives. ``say``
+    takes the one line on the demonstration found (default: stderr)."""
 
     def __init__(self, config: Config, run_dir: Path, resume: bool = False, progress_bar: bool = True,
-                 preset: str | None = None):
+                 preset: str | None = None, say=None):
         self.config, self.run_dir, self.progress_bar = config, Path(run_dir), progress_bar
         probe = make_environment(config)  # the spaces, before the actors exist (they may be subprocesses)
         num_actions, obs_shape = int(probe.action_space.n), probe.observation_space.shape
         self.level_start_x = int(probe.reset(seed=config.seed)[1]["x_pos"])  # where from-start episodes begin
         probe.close()
-        key = jax.random.key(config.seed)
-        init_key, act_key = jax.random.split(key)
-        self.learner = make_learner(config, init_key, num_actions)
-        self.act_device = acting_device(config.loop)
-        self.act_key = jax.device_put(act_key, self.act_device)
-        self.acting = jax.device_put(self.learner.params, self.act_device)  # what the actors act on
-        self.demo = make_demo(config, demo_cache(self.run_dir), lambda m: print(m, file=sys.stderr))
-        self.replay = make_replay(config, obs_shape, self.demo)
-        self.act = make_stepped_policy(self.learner.apply_fn)
-        self.schedule = make_schedule(config.epsilon_schedule, config.epsilon_start, config.epsilon_end,
-                                      config.epsilon_decay, config.epsilon_steps)
+        self.demo = make_demo(config, demo_cache(self.run_dir), say or (lambda m: print(m, file=sys.stderr)))
+        self.agent = Agent(config, num_actions, make_replay(config, obs_shape, self.demo))
         self.actors = make_actors(config.actors, functools.partial(make_environment, config), config.num_envs,
                                   obs_shape)
         self.restarts = make_starts(config, self.demo)
@@ -84,35 +93,40 @@ class Trainer:
                 self.run_dir.mkdir(parents=True, exist_ok=True)
                 rundir.write_config(self.run_dir, config, preset)  # the preset's name, if any, too
                 for i, obs in enumerate(self.obs):
-                    self.replay.begin_episode(obs, stream=i)
+                    self.agent.begin_episode(obs, stream=i)
         except BaseException:
             self.actors.close()
             raise
         self.log = rundir.episode_log(self.run_dir, self.p.csv_rows if resume else None)
-        self.evaluation = make_evaluation(config, self.run_dir, self.learner.apply_fn,
+        self.evaluation = make_evaluation(config, self.run_dir, self.agent.learner.apply_fn,
                                           self.p.evaluations if resume else None)
         self.tb = SummaryWriter(logdir=str(self.run_dir / "tb"))
         self.stop_signal = None
         self._nonfinite = False
-        self._pending = []  # metrics of the update calls not yet brought to the host
         self._t0, self._wall0 = time.perf_counter(), self.p.wall
+
+    @property
+    def replay(self):
+        return self.agent.replay
+
+    @property
+    def learner(self):
+        return self.agent.learner
 
     # -- checkpoints ------------------------------------------------------------------------
 
     def _restore(self) -> None:
         c = self.config
-        loaded = checkpoint.load_checkpoint(self.run_dir, self.learner, self.replay)
-        self.learner = loaded["learner"]
-        acting = self.learner.params if loaded["acting"] is None else loaded["acting"]
-        self.acting = jax.device_put(acting, self.act_device)
+        loaded = checkpoint.load_checkpoint(self.run_dir, self.agent.learner, self.agent.replay)
+        self.agent.restore(loaded["learner"], loaded["acting"])
         self.p = Progress.from_dict(loaded["progress"])
         if len(self.p.envs) != c.num_envs:
-            raise checkpoint.CheckpointError(
+            raise FileError(
                 f"{self.run_dir}/checkpoint: holds {len(self.p.envs)} environments' episodes, the config {c.num_envs}")
         try:
             self.restarts.load_state(self.p.restarts)
         except (ValueError, KeyError, TypeError) as e:
-            raise checkpoint.CheckpointError(f"{self.run_dir}/checkpoint: the restarts archive does not match: {e}")
+            raise FileError(f"{self.run_dir}/checkpoint: the restarts archive does not match: {e}")
         # Rebuild each episode under way, from the level start through the archived path it
         # began from, if any; the replay buffer, each stream's n-step window included, came
         # back from the checkpoint.
@@ -121,18 +135,17 @@ class Trainer:
         saved = loaded["arrays"].get("obs")
         if saved is not None and (saved.size != self.obs.size or
                                   not np.array_equal(saved.reshape(self.obs.shape), self.obs)):
-            raise checkpoint.CheckpointError(
+            raise FileError(
                 f"{self.run_dir}/checkpoint: replaying the episodes under way did not reproduce their observations "
                 "(another emulator version?)")
 
     def _finite(self) -> bool:
-        """Bring the metrics of the calls since the last time to the host, as rows of floats (one
-        per update) added to every episode under way (each saw those updates); all finite?"""
-        rows = metric_rows(self._pending)
-        self._pending = []
+        """The updates' metrics since the last time, added to every episode under way (each saw those
+        updates); all finite?"""
+        rows, finite = self.agent.drain_metrics()
         for e in self.p.envs:
             e.metrics.extend(rows)
-        return all_finite(rows)
+        return finite
 
     def save(self) -> None:
         """Checkpoint and params export, unless the loss went non-finite since the last one."""
@@ -142,14 +155,13 @@ class Trainer:
         self.p.wall = self._wall()
         self.p.restarts = self.restarts.state()
         self.p.evaluations = self.evaluation.state()
-        acting = self.acting if self.config.loop == "overlapped" else None
-        checkpoint.save_checkpoint(self.run_dir, self.p.steps, self.learner, self.replay,
-                                   dataclasses.asdict(self.p), {"obs": self.obs}, acting)
+        checkpoint.save_checkpoint(self.run_dir, self.p.steps, self.agent.learner, self.agent.replay,
+                                   dataclasses.asdict(self.p), {"obs": self.obs}, self.agent.acting_params())
         try:
-            checkpoint.save_params(self.run_dir / "params.msgpack", self.learner.params)
+            checkpoint.save_params(self.run_dir / "params.msgpack", self.agent.learner.params)
         except OSError as e:
-            raise checkpoint.CheckpointError(f"{self.run_dir / 'params.msgpack'}: cannot write ({e.strerror}); "
-                                             "the checkpoint is complete") from None
+            raise FileError(f"{self.run_dir / 'params.msgpack'}: cannot write ({e.strerror}); "
+                            "the checkpoint is complete") from None
 
     def _wall(self) -> float:
         return self._wall0 + time.perf_counter() - self._t0
@@ -162,23 +174,22 @@ class Trainer:
 
     def step(self) -> None:
         """One agent step of every environment, and the updates that fall due."""
-        c, p = self.config, self.p
-        epsilon = epsilon_at(c.epsilon_schedule, self.schedule, p.updates, p.steps)
-        actions = np.asarray(self.act(self.acting, self.obs, epsilon, self.act_key, p.steps))
+        c, p, agent = self.config, self.p, self.agent
+        epsilon = agent.epsilon(p.updates, p.steps)
+        actions = agent.act(self.obs, epsilon, p.steps)
         # The replay keeps the chosen action, the episode the executed one (what a resume replays).
         executed = sticky(actions, [e.actions[-1] if e.actions else None for e in p.envs], c.train_sticky,
                           c.seed, p.steps)
         next_obs, obs, rewards, terminated, truncated, infos = self.actors.step(executed)
         for i, e in enumerate(p.envs):
-            # Only a real end (death, flag) stops bootstrapping; a truncated state still has a value.
-            self.replay.record(int(actions[i]), float(rewards[i]), next_obs[i], bool(terminated[i]),
-                               bool(truncated[i]), stream=i)
+            agent.observe(int(actions[i]), float(rewards[i]), next_obs[i], bool(terminated[i]), bool(truncated[i]),
+                          stream=i)
             e.take(executed[i], rewards[i], infos[i]["x_pos"])
             self.restarts.after_step(self.actors, i, e.actions, int(infos[i]["x_pos"]),
                                      bool(terminated[i] or truncated[i]), bool(infos[i].get("flag_get")))
         before = p.steps
         p.steps += len(p.envs)
-        self._learn(before)
+        p.updates += agent.learn(before, p.steps)
         self.obs = obs
         for i in np.flatnonzero(terminated | truncated):
             if not self._end_episode(int(i), infos[i], epsilon):
@@ -187,43 +198,20 @@ class Trainer:
 
     def _begin_episode(self, i: int) -> None:
         """Environment i's next episode: at the level start (the actors reset it), or, with
-        frontier restarts, maybe from an archived cell."""
+        frontier or backward restarts, maybe from a state further in."""
         start = self.restarts.start(self.actors, i)
         x = self.level_start_x
         if start is not None:
             self.obs[i], info = start
             x = int(info["x_pos"])
         self.p.envs[i] = Episode(wall=self._wall(), start_x_pos=x, restarted=start is not None)
-        self.replay.begin_episode(self.obs[i], stream=i)
-
-    def _learn(self, before: int) -> None:
-        """The update calls due between agent steps ``before`` and now: one per train_every x K steps."""
-        c, p = self.config, self.p
-        period = c.train_every * c.updates_per_call
-        calls = p.steps // period - before // period
-        if calls == 0 or len(self.replay) < max(c.learning_starts, c.batch_size):
-            return
-        if c.loop == "overlapped":
-            # Finished by now, or nearly: this call was dispatched a period ago.
-            self.acting = jax.device_put(self.learner.params, self.act_device)
-        k = c.updates_per_call
-        for _ in range(calls):
-            if k == 1:
-                self.learner, m = update(self.learner, self.replay.sample(c.batch_size))
-            else:
-                self.learner, m = update_many(self.learner, stack([self.replay.sample(c.batch_size) for _ in range(k)]))
-            # Each sample's |TD error|: prioritized replay writes them before its next draw, uniform ignores them.
-            self.replay.update_priorities(m["abs_td"])
-            p.updates += k
-            self._pending.append(tuple(m[name] for name in METRICS))  # on the device until _finite
-        if c.loop == "sequential":
-            self.acting = self.learner.params  # on the learner's device already
+        self.agent.begin_episode(self.obs[i], stream=i)
 
     def _evaluate_if_due(self, before: int) -> None:
         """Evaluation during training (jax_mario.training.evaluation), when agent steps ``before`` -> now reach it."""
         if not self.evaluation.due(before, self.p.steps):
             return
-        row = self.evaluation.evaluate(self.learner.params, self.p.steps, self.p.episodes, self._wall(), self.tb)
+        row = self.evaluation.evaluate(self.agent.learner.params, self.p.steps, self.p.episodes, self._wall(), self.tb)
         for e in self.p.envs:  # the pause is not the episodes' own time: their steps/s leave it out
             e.wall += row["eval_seconds"]
 
@@ -262,18 +250,28 @@ class Trainer:
         # A second signal is not caught again: it interrupts as usual.
         signal.signal(signum, signal.SIG_DFL)
 
-    def run(self) -> int:
-        """Train; return the process exit code (0 done or interrupted, 1 on a non-finite loss)."""
+    def pretrain(self) -> float | None:
+        """DQfD's pre-training on the demonstration, due once, before a run's first step; its last loss,
+        or None when not due (no demonstration, none asked, or done already)."""
+        c, p = self.config, self.p
+        if self.demo is None or not c.demo_pretrain or not p.steps == p.updates == 0:
+            return None
+        loss = self.agent.pretrain()
+        p.updates = c.demo_pretrain
+        return loss
+
+    def _outcome(self, reason: str, detail: str = "") -> Outcome:
+        p = self.p
+        return Outcome(reason, p.steps, p.episodes, p.updates, self.p.wall, detail)
+
+    def run(self) -> Outcome:
+        """Train until the budget is spent, a signal arrives or something fails; how it ended."""
         c, p = self.config, self.p
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         self._t0, self._wall0 = time.perf_counter(), p.wall
         bar = ProgressBar(c.total_steps, c.episodes, p, self.progress_bar)
         failure, saved = None, None
-        if self.demo is not None and c.demo_pretrain and p.steps == p.updates == 0:
-            self.learner, loss = pretrain(self.learner, self.replay.sample_store, c.batch_size, c.demo_pretrain)
-            p.updates = c.demo_pretrain
-            self.acting = jax.device_put(self.learner.params, self.act_device)
-            print(f"pre-trained {c.demo_pretrain} updates on the demonstration: loss {loss:.4f}", file=sys.stderr)
+        self.pretrain()
         try:
             while self._budget_left() and self.stop_signal is None and not self._nonfinite:
                 before = p.steps
@@ -287,30 +285,20 @@ class Trainer:
                 if p.steps // c.checkpoint_every > before // c.checkpoint_every:
                     self.save()
                     saved = p.steps
-                bar.update(p, epsilon_at(c.epsilon_schedule, self.schedule, p.updates, p.steps), self.evaluation.last)
+                bar.update(p, self.agent.epsilon(p.updates, p.steps), self.evaluation.last)
             if not self._nonfinite and saved != p.steps:  # not twice when the interval divides the budget
                 self.save()
-            if self._nonfinite:
-                print(f"error: the loss became NaN or infinite by agent step {p.steps}; stopped. The last good "
-                      f"checkpoint in {self.run_dir / 'checkpoint'} is kept.", file=sys.stderr)
-                return 1
-            if failure is not None:
-                print(f"error: {failure} at agent step {p.steps}; stopped with a checkpoint. Resume with: "
-                      f"python bin/train.py --resume {self.run_dir}", file=sys.stderr)
-                return 1
-        except checkpoint.CheckpointError as e:  # a full disk: one line, the previous checkpoint kept
-            print(f"error: {e}. Free space, then resume with: python bin/train.py --resume {self.run_dir}",
-                  file=sys.stderr)
-            return 1
+        except FileError as e:  # a full disk: the previous checkpoint kept
+            return self._outcome("file", str(e))
         finally:
             bar.close(p)
             self.close()
             for s, handler in previous.items():
                 signal.signal(s, handler)
+        if self._nonfinite:
+            return self._outcome("nonfinite")
+        if failure is not None:
+            return self._outcome("actor", str(failure))
         if self.stop_signal is not None:
-            print(f"{self.stop_signal}: stopped at agent step {p.steps} (episode {p.episodes}) with a checkpoint. "
-                  f"Resume with: python bin/train.py --resume {self.run_dir}", file=sys.stderr)
-        else:
-            print(f"done: {p.episodes} episodes, {p.steps} agent steps, {p.updates} updates in "
-                  f"{self.p.wall:.0f} s; params in {self.run_dir / 'params.msgpack'}", file=sys.stderr)
-        return 0
+            return self._outcome("signal", self.stop_signal)
+        return self._outcome("done")

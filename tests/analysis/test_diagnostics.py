@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from jax_mario.analysis import diagnostics
-from jax_mario.cli.plot import plot_main
 from jax_mario.analysis.levelmap import level_strip
-from jax_mario.cli.common import evaluate_main, train_main
+from jax_mario.cli.evaluate import evaluate_main
+from jax_mario.cli.plot import plot_main
+from jax_mario.cli.train import train_main
 
 
 @pytest.fixture(scope="module")

@@ -9,16 +9,16 @@ import shutil
 from pathlib import Path
 
 import pytest
+from runs import rows
 
-from jax_mario.cli.bench import main as bench_main
 from jax_mario.bench.learn_report import print_learn
 from jax_mario.bench.learning import demo_figures
 from jax_mario.bench.runs import parse_seeds
-from jax_mario.training.build import demo_cache
+from jax_mario.cli.bench import main as bench_main
+from jax_mario.cli.compare import main as compare_main
 from jax_mario.config import Config
 from jax_mario.demo.search import cache_path, read_demo
-from jax_mario.experiments.compare import main as compare_main
-from runs import rows
+from jax_mario.training.build import demo_cache
 
 DEMO_1_1 = Path(__file__).resolve().parents[1] / "data" / "demo-1-1-paper-skip4-paper.json"
 TINY = ["learn", "--env", "corridor", "--seeds", "0", "--fresh-episodes", "2", "--buffer-size", "300",

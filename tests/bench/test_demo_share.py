@@ -9,12 +9,17 @@ import numpy as np
 import pytest
 import rlax
 
-from jax_mario.storage import checkpoint, rundir
-from jax_mario.cli.bench import main as bench_main
 from jax_mario.bench.demo_share import bonus_share, measure
-from jax_mario.cli.common import train_main
-from jax_mario.training.build import demo_cache, make_demo, make_environment, make_replay
-from jax_mario.training.trainer import make_learner
+from jax_mario.cli.bench import main as bench_main
+from jax_mario.cli.train import train_main
+from jax_mario.storage import checkpoint, rundir
+from jax_mario.training.agent import make_learner
+from jax_mario.training.build import (
+    demo_cache,
+    make_demo,
+    make_environment,
+    make_replay,
+)
 
 CORRIDOR = ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",
             "--learning-starts", "32", "--no-progress", "--seed", "3", "--variant", "ddqn"]

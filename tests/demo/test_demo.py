@@ -7,14 +7,20 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jax_mario.demo import search
-from jax_mario.replay.batch import Batch
-from jax_mario.training.build import make_environment
 from jax_mario.config import Config
-from jax_mario.replay.demonstration import fill_store
-from jax_mario.presets import apply_preset
+from jax_mario.demo import search
 from jax_mario.envs.mario import ACTION_SETS, make_env
-from jax_mario.learner.updates import create_state, huber, large_margin_loss, loss_fn, td_targets
+from jax_mario.learner.updates import (
+    create_state,
+    huber,
+    large_margin_loss,
+    loss_fn,
+    td_targets,
+)
+from jax_mario.presets import apply_preset
+from jax_mario.replay.batch import Batch
+from jax_mario.replay.demonstration import fill_store
+from jax_mario.training.build import make_environment
 
 
 @pytest.mark.parametrize("q, a, want", [

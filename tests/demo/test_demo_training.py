@@ -3,9 +3,9 @@
 import csv
 
 import pytest
-
-from jax_mario.cli.common import train_main
 from runs import untimed
+
+from jax_mario.cli.train import train_main
 
 CORRIDOR = ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",
             "--learning-starts", "32", "--no-progress", "--seed", "2"]

@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jax_mario.demo import repairs, search
-from jax_mario.training.build import make_demo, make_environment, make_replay
 from jax_mario.config import Config
-from jax_mario.replay.demonstration import fill_store
+from jax_mario.demo import repairs, search
 from jax_mario.envs.mario import make_env
 from jax_mario.presets import apply_preset
+from jax_mario.replay.demonstration import fill_store
+from jax_mario.training.build import make_demo, make_environment, make_replay
 
 DATA = Path(__file__).resolve().parents[1] / "data"  # the search's 304-step demonstration of 1-1
 

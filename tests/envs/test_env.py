@@ -7,7 +7,8 @@ import pytest
 from gym_super_mario_bros import SuperMarioBrosEnv
 
 from jax_mario import ACTION_SETS, make_env
-from jax_mario.envs.mario import action_bytes, downsample, max_pool, paper_frame_reward
+from jax_mario.envs.actions import action_bytes
+from jax_mario.envs.preprocessing import downsample, max_pool, paper_frame_reward
 
 RIGHT = 1  # "Move Right" in the paper's action set
 FRAMES_TO_FIRST_GOOMBA = 160  # walking right from the start of 1-1, measured once, deterministic

@@ -37,11 +37,11 @@ def test_the_repeat_rate_is_p():
 
 def test_training_steps_the_repeated_action_and_replays_the_chosen_one(tmp_path):
     import jax
+    from runs import train
 
-    from jax_mario.storage.checkpoint import load_checkpoint
     from jax_mario.learner.updates import create_state
     from jax_mario.replay.buffer import ReplayBuffer
-    from runs import train
+    from jax_mario.storage.checkpoint import load_checkpoint
 
     d = tmp_path / "sticky"
     # epsilon 1 throughout: uniform choices, so about half the steps repeat a different action
@@ -71,7 +71,7 @@ def test_a_run_with_sticky_training_resumes_as_one_that_never_stopped(tmp_path):
 def test_bad_train_sticky_exits_2(tmp_path):
     import pytest
 
-    from jax_mario.cli.common import train_main
+    from jax_mario.cli.train import train_main
 
     for bad in ("1", "-0.1", "often"):
         with pytest.raises(SystemExit) as e:

@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from jax_mario.cli.common import evaluate_main
+from jax_mario.cli.evaluate import evaluate_main
 from jax_mario.envs.mario import make_env
 from jax_mario.playback.window import SCALE, Window
 

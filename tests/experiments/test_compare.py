@@ -5,11 +5,12 @@ import json
 import numpy as np
 import pytest
 
-from jax_mario.storage import rundir
-from jax_mario.analysis import compare_figure, episode_stats
+from jax_mario.analysis import compare_figure, curves, episode_stats
+from jax_mario.cli.compare import main as compare_main
 from jax_mario.config import Config
 from jax_mario.experiments import compare
 from jax_mario.presets import apply_preset
+from jax_mario.storage import rundir
 
 
 def make_run(path, rows, variant="ddqn", seed=0, preset=None, total_steps=None):
@@ -40,7 +41,7 @@ def mixed_run(path, **kw):
 
 
 def run_main(capsys, *argv):
-    code = compare.main([str(a) for a in argv])
+    code = compare_main([str(a) for a in argv])
     out, err = capsys.readouterr()
     return code, out, err
 
@@ -258,11 +259,11 @@ def test_caption_wraps_the_shared_settings_at_commas():
 
 def test_band_of_one_and_two_runs():
     one = [(np.array([100.0, 200.0]), np.array([1.0, 3.0]), np.array([0.0, 50.0]))]
-    grid, [(mean, lo, hi), _] = compare_figure.band(one, resamples=100)
+    grid, [(mean, lo, hi), _] = curves.band(one, resamples=100)
     assert grid[0] == 100 and grid[-1] == 200 and np.array_equal(mean, lo) and np.array_equal(mean, hi)
     assert mean[-1] == pytest.approx(3.0)
     two = one + [(np.array([100.0, 150.0, 300.0]), np.array([3.0, 5.0, 9.0]), np.array([0.0, 0.0, 100.0]))]
-    grid, [(mean, lo, hi), _] = compare_figure.band(two, resamples=200)
+    grid, [(mean, lo, hi), _] = curves.band(two, resamples=200)
     assert grid[-1] == 200  # up to the shortest run
     assert mean[0] == pytest.approx(2.0) and mean[-1] == pytest.approx((3.0 + 5.0 + 4 / 3) / 2)
     assert np.all(lo <= mean + 1e-9) and np.all(mean <= hi + 1e-9)
@@ -302,7 +303,7 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, argv):
     (tmp_path / "EMPTY").mkdir()
     argv = [str(tmp_path / a) if a in ("MISSING", "EMPTY") else a for a in argv]
     with pytest.raises(SystemExit) as e:
-        compare.main([str(run)] + argv)
+        compare_main([str(run)] + argv)
     err = capsys.readouterr().err
     assert e.value.code == 2 and err.count("\n") == 1 and "error" in err
     if "colour" in argv:
@@ -354,8 +355,8 @@ def test_evals_metrics_of_a_run_without_evaluations_are_one_line(tmp_path, capsy
 
 
 def test_plot_evals_draws_the_mean_of_runs(tmp_path, capsys):
-    from jax_mario.cli.plot import plot_main
     from jax_mario.analysis.plot import evaluation_curves
+    from jax_mario.cli.plot import plot_main
 
     a = evals_run(tmp_path / "a", [(100, 0, 0.0, 500), (200, 1, 0.5, 1000)])
     b = evals_run(tmp_path / "b", [(100, 0, 0.2, 700), (200, 0, 0.1, 800)], seed=1)
@@ -388,8 +389,8 @@ def test_until_scores_longer_runs_as_if_they_had_stopped_there(tmp_path, capsys)
 
 
 def test_plot_until_draws_the_evaluations_and_episodes_logged_by_then(tmp_path, capsys):
-    from jax_mario.cli.plot import plot_main
     from jax_mario.analysis.plot import evaluation_curves, figure1
+    from jax_mario.cli.plot import plot_main
 
     a = evals_run(tmp_path / "a", [(100, 0, 0.0, 500), (200, 1, 0.5, 1000), (300, 1, 0.9, 3000)])
     c = evaluation_curves([a], tmp_path / "e.png", resamples=200, until=200)["ddqn"]

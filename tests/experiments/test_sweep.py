@@ -9,14 +9,15 @@ import time
 from pathlib import Path
 
 import pytest
+from runs import ROOT, rows, untimed
 
-from jax_mario.storage import rundir
-from jax_mario.storage.chunkstore import CheckpointError
-from jax_mario.cli.common import train_main
+from jax_mario.cli.sweep import main as sweep_main
+from jax_mario.cli.train import train_main
 from jax_mario.experiments import grid
 from jax_mario.experiments.grid import SweepError
-from jax_mario.experiments.sweep import check_resources, main as sweep_main
-from runs import ROOT, rows, untimed
+from jax_mario.experiments.sweep import check_resources
+from jax_mario.storage import rundir
+from jax_mario.storage.files import FileError
 
 FLAGS = ["--env", "corridor", "--buffer-size", "300", "--stall-steps", "8", "--train-every", "2",
          "--target-every", "50", "--checkpoint-every", "100"]
@@ -58,7 +59,7 @@ def checkpointed(run_dir: Path) -> bool:
     """A checkpoint with steps still to go: a kill now leaves the trial unfinished."""
     try:
         meta = rundir.checkpoint_meta(run_dir)
-    except CheckpointError:  # caught between writes
+    except FileError:  # caught between writes
         return False
     return meta is not None and meta["step"] <= TOTAL - 200
 

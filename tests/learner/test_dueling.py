@@ -8,16 +8,30 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-from jax_mario.storage.checkpoint import CheckpointError, load_checkpoint, load_params, save_checkpoint, save_params
-from jax_mario.cli.common import evaluate_main, train_main
-from jax_mario.config import Config
-from jax_mario.replay.batch import Batch
-from jax_mario.learner.updates import create_state, update
-from jax_mario.learner.networks import QNetwork, combine_streams, head_of, init_params, num_params, q_network
-from jax_mario.replay.buffer import ReplayBuffer
-from jax_mario.storage.rundir import write_config
 from runs import rows, untimed
+
+from jax_mario.cli.evaluate import evaluate_main
+from jax_mario.cli.train import train_main
+from jax_mario.config import Config
+from jax_mario.learner.networks import (
+    QNetwork,
+    combine_streams,
+    head_of,
+    init_params,
+    num_params,
+    q_network,
+)
+from jax_mario.learner.updates import create_state, update
+from jax_mario.replay.batch import Batch
+from jax_mario.replay.buffer import ReplayBuffer
+from jax_mario.storage.checkpoint import (
+    load_checkpoint,
+    load_params,
+    save_checkpoint,
+    save_params,
+)
+from jax_mario.storage.files import FileError
+from jax_mario.storage.rundir import write_config
 
 CONVS = (8 * 8 * 4 * 32 + 32) + (4 * 4 * 32 * 64 + 64) + (3 * 3 * 64 * 64 + 64)
 HIDDEN = 7 * 7 * 64 * 512 + 512
@@ -186,13 +200,13 @@ def test_load_params_reads_the_head_and_refuses_the_other(params_files):
     assert head_of(load_params(plain)) == (5, False) and head_of(load_params(dueling)) == (5, True)
     assert head_of(load_params(dueling, 5, dueling=True)) == (5, True)
     assert head_of(load_params(plain, 5, dueling=False)) == (5, False)
-    with pytest.raises(CheckpointError) as e:
+    with pytest.raises(FileError) as e:
         load_params(dueling, 5, dueling=False)
     assert str(e.value) == f"{dueling}: {DUELING_TO_PLAIN}"
-    with pytest.raises(CheckpointError) as e:
+    with pytest.raises(FileError) as e:
         load_params(plain, dueling=True)
     assert str(e.value) == f"{plain}: {PLAIN_TO_DUELING}"
-    with pytest.raises(CheckpointError, match="params are for 5 actions, but the action set has 7"):
+    with pytest.raises(FileError, match="params are for 5 actions, but the action set has 7"):
         load_params(dueling, 7)
 
 
@@ -201,7 +215,7 @@ def test_a_learner_checkpoint_of_one_head_is_refused_by_the_other(tmp_path):
     for saved in (True, False):
         run = tmp_path / f"saved-dueling-{saved}"
         save_checkpoint(run, 10, create_state(jax.random.key(0), 5, dueling=saved), replay, {}, {})
-        with pytest.raises(CheckpointError) as e:
+        with pytest.raises(FileError) as e:
             load_checkpoint(run, create_state(jax.random.key(1), 5, dueling=not saved), replay)
         assert str(e.value) == f"{run}/checkpoint/step-0000000010/learner.msgpack: " + (
             DUELING_TO_PLAIN if saved else PLAIN_TO_DUELING)

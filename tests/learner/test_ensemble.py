@@ -10,13 +10,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jax_mario.storage.checkpoint import load_params, save_params
-from jax_mario.storage.chunkstore import CheckpointError
-from jax_mario.cli.common import evaluate_main, perturb_main, train_main
-from jax_mario.learner.ensemble import load_policy, q_values, stack, unstack
-from jax_mario.training.evaluation import SNAPSHOTS, snapshot_name
-from jax_mario.storage.shipped import export_main
+from jax_mario.cli.evaluate import evaluate_main
+from jax_mario.cli.export import export_main
+from jax_mario.cli.perturb import perturb_main
+from jax_mario.cli.train import train_main
+from jax_mario.learner.ensemble import q_values, stack, unstack
 from jax_mario.learner.networks import head_of, init_params, q_network, stacked_members
+from jax_mario.storage.checkpoint import load_params, save_params
+from jax_mario.storage.files import FileError
+from jax_mario.storage.shipped import load_policy
+from jax_mario.training.evaluation import SNAPSHOTS, snapshot_name
 
 MODEL = Path(__file__).resolve().parents[2] / "models" / "ddqn-1-1.msgpack"
 CORRIDOR = ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",
@@ -99,13 +102,13 @@ def test_a_stack_is_one_msgpack_file_that_loads_checked(tmp_path):
     assert stacked_members(loaded) == 2
     for got, want in zip(unstack(loaded), members):
         jax.tree.map(np.testing.assert_array_equal, got, want)
-    with pytest.raises(CheckpointError, match="dueling head, but the config asks for the plain one"):
+    with pytest.raises(FileError, match="dueling head, but the config asks for the plain one"):
         load_params(tmp_path / "ens.msgpack", 5, False)
-    with pytest.raises(CheckpointError, match="params are for 5 actions, but the action set has 7"):
+    with pytest.raises(FileError, match="params are for 5 actions, but the action set has 7"):
         load_params(tmp_path / "ens.msgpack", 7)
     save_params(tmp_path / "odd.msgpack", {"params": {**stack(members)["params"],
                                                        "Conv_0": members[0]["params"]["Conv_0"]}})
-    with pytest.raises(CheckpointError, match="Conv_0/(bias|kernel) has shape .*a stack of 2 dueling Q-network"):
+    with pytest.raises(FileError, match="Conv_0/(bias|kernel) has shape .*a stack of 2 dueling Q-network"):
         load_params(tmp_path / "odd.msgpack")
 
 

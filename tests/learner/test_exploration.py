@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jax_mario.learner.policy import make_policy, make_stepped_policy
 from jax_mario.learner.networks import QNetwork, init_params
+from jax_mario.learner.policy import make_policy, make_stepped_policy
 from jax_mario.learner.schedules import linear_epsilon, make_schedule, paper_epsilon
 
 # A tiny Q-function for the statistics: every state has the same Q-values, argmax 2.

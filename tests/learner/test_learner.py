@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import rlax
 
-from jax_mario.replay.batch import Batch
-from jax_mario.learner.updates import bootstrap_target, create_state, huber, update
 from jax_mario.learner.networks import QNetwork, init_params, num_params
+from jax_mario.learner.updates import bootstrap_target, create_state, huber, update
+from jax_mario.replay.batch import Batch
 
 ONLINE = jnp.array([[1.0, 5.0, 2.0], [3.0, 0.0, 1.0]])
 TARGET = jnp.array([[4.0, 2.0, 6.0], [0.0, 7.0, 1.0]])

@@ -13,10 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jax_mario.storage.checkpoint import load_params
-from jax_mario.cli.common import params_source, perturb_main
-from jax_mario.training.evaluation import Players
+from jax_mario.cli.common import params_source
+from jax_mario.cli.perturb import perturb_main
 from jax_mario.playback.perturbation import greedy_path, probe, summarize
+from jax_mario.storage.checkpoint import load_params
+from jax_mario.training.evaluation import Players
 
 MODEL = Path(__file__).resolve().parents[2] / "models" / "ddqn-1-1.msgpack"
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from jax_mario.cli.common import evaluate_main
+from jax_mario.cli.evaluate import evaluate_main
 
 MODEL = Path(__file__).resolve().parents[2] / "models" / "ddqn-1-1.msgpack"
 

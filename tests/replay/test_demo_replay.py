@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from jax_mario.envs.corridor import Corridor
+from jax_mario.replay.buffer import ReplayBuffer
 from jax_mario.replay.demonstration import DemoReplay, demo_count, fill_store
 from jax_mario.replay.prioritized import PrioritizedReplay
-from jax_mario.replay.buffer import ReplayBuffer
 
 RIGHT = [1, 1, 1, 1]  # the corridor's demonstration: four steps right reach the goal
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from jax_mario.replay.frames import FrameReplayBuffer, frame_transition_bytes
 from jax_mario.replay.buffer import ReplayBuffer, transition_bytes
+from jax_mario.replay.frames import FrameReplayBuffer, frame_transition_bytes
 
 SHAPE = (4, 6, 6)
 

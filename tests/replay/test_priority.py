@@ -5,16 +5,20 @@ import json
 
 import numpy as np
 import pytest
-
-from jax_mario.storage.chunkstore import read_array
-from jax_mario.cli.common import train_main
-from jax_mario.training.build import make_replay
-from jax_mario.config import Config
-from jax_mario.replay.frames import FrameReplayBuffer
-from jax_mario.replay.prioritized import PrioritizedReplay, annealed_beta, importance_weights, stratified_prefix_sums
-from jax_mario.replay.buffer import ReplayBuffer
-
 import runs
+
+from jax_mario.cli.train import train_main
+from jax_mario.config import Config
+from jax_mario.replay.buffer import ReplayBuffer
+from jax_mario.replay.frames import FrameReplayBuffer
+from jax_mario.replay.prioritized import (
+    PrioritizedReplay,
+    annealed_beta,
+    importance_weights,
+    stratified_prefix_sums,
+)
+from jax_mario.storage.chunkstore import read_array
+from jax_mario.training.build import make_replay
 
 SHAPE = (4, 6, 6)
 EPS = 1e-6

@@ -5,10 +5,15 @@ import json
 
 import numpy as np
 import pytest
-
-from jax_mario.starts.frontier import FAILURE_DECAY, Archive, FrontierRestarts, failure_weights
 from runs import resumed_equals_one_go
 from test_restarts import CORRIDOR, Recorder
+
+from jax_mario.starts.frontier import (
+    FAILURE_DECAY,
+    Archive,
+    FrontierRestarts,
+    failure_weights,
+)
 
 
 def test_failure_weights_by_hand():

@@ -4,14 +4,19 @@ import json
 
 import numpy as np
 import pytest
+from runs import resumed_equals_one_go, rows, train
 
-from jax_mario.envs.actors import ThreadActors, make_actors
 from jax_mario.config import Config
+from jax_mario.envs.actors import ThreadActors, make_actors
 from jax_mario.envs.corridor import Corridor
 from jax_mario.envs.mario import make_env
-from jax_mario.starts.frontier import Archive, FrontierRestarts, cell_weights, difficulty_weights, make_restarts
+from jax_mario.starts.frontier import (
+    Archive,
+    FrontierRestarts,
+    cell_weights,
+    difficulty_weights,
+)
 from jax_mario.training.trainer import Trainer
-from runs import resumed_equals_one_go, rows, train
 
 # Run right with jumps: survives the first Goomba and gets past x_pos 400 within 60 steps.
 RUN = [4] * 12 + [1] * 4
@@ -235,8 +240,8 @@ def test_restart_draws_and_state_round_trip():
     assert starts == [(copy.start(actors, 0) is not None, copy.path(0)) for _ in range(50)]
     restarted = sum(s for s, _ in starts)
     assert 12 < restarted < 38  # Binomial(50, 0.5): within 3.6 standard deviations
-    with pytest.raises(ValueError, match="valid choices are 'none', 'frontier'"):
-        make_restarts("always", 1, 0.5, 10, 1, 0)
+    with pytest.raises(ValueError, match="valid choices are none, frontier, backward"):
+        Config(restarts="always")
 
 
 CORRIDOR = ["--env", "corridor", "--restarts", "frontier", "--restart-cell", "1", "--restart-every", "1",
@@ -258,7 +263,7 @@ def test_mario_run_with_restarts_logs_its_starts_and_counts_only_from_start_wins
                     stall_steps=8, train_every=4, total_steps=400, episodes=10**6, seed=2,
                     run_dir=str(tmp_path / "run"))
     t = Trainer(config, tmp_path / "run", progress_bar=False)
-    assert t.run() == 0
+    assert t.run().exit_code == 0
     episodes = rows(tmp_path / "run")
     starts = [int(r["start_x_pos"]) for r in episodes]
     assert starts[0] == t.level_start_x == 40  # the first episode begins at the level start

@@ -6,16 +6,18 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+from runs import ROOT
 
-from jax_mario.storage import chunkstore
-from jax_mario.storage.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from jax_mario.replay.buffer import ReplayBuffer, ring_rows
 from jax_mario.replay.frames import FrameReplayBuffer
 from jax_mario.replay.prioritized import PrioritizedReplay
-from jax_mario.replay.buffer import ReplayBuffer, ring_rows
-from runs import ROOT
+from jax_mario.storage import chunkstore
+from jax_mario.storage.checkpoint import load_checkpoint, save_checkpoint
+from jax_mario.storage.files import FileError
 
 SHAPE = (4, 6, 6)
 LEARNER = {"w": np.arange(6.0), "b": np.ones(3, np.float32)}  # any pytree: a small stand-in
@@ -180,7 +182,7 @@ def test_a_damaged_chunk_is_refused_naming_the_file(tmp_path, small_chunks, dama
         data = bytearray(path.read_bytes())
         data[-5] ^= 1
         path.write_bytes(bytes(data))
-    with pytest.raises(CheckpointError) as e:
+    with pytest.raises(FileError) as e:
         load_checkpoint(tmp_path, LEARNER, MAKERS["stacks"](0))
     assert str(e.value).startswith(f"{path}: ") and message in str(e.value) and "\n" not in str(e.value)
 
@@ -191,12 +193,12 @@ def test_a_chunk_that_is_not_npy_is_refused_even_when_its_digest_matches(tmp_pat
     path = chunkstore.write_chunk(tmp_path, writes[0])
     path.write_bytes(b"x" * entry["chunks"][0]["bytes"])
     entry["chunks"][0]["digest"] = hashlib.blake2b(path.read_bytes(), digest_size=16).hexdigest()
-    with pytest.raises(CheckpointError, match=f"^{path}: not an npy file$"):
+    with pytest.raises(FileError, match=f"^{path}: not an npy file$"):
         chunkstore.read_array(tmp_path, "x", entry)
     entry, writes = chunkstore.plan_array(tmp_path, "x", array.astype(np.int64))  # another dtype
     chunkstore.write_chunk(tmp_path, writes[0])
     entry["dtype"] = "<i4"
-    with pytest.raises(CheckpointError, match=r"holds int64\[12\], the manifest says int32\[12\]"):
+    with pytest.raises(FileError, match=r"holds int64\[12\], the manifest says int32\[12\]"):
         chunkstore.read_array(tmp_path, "x", entry)
 
 
@@ -239,7 +241,7 @@ def test_a_failed_publish_keeps_the_previous_checkpoint(tmp_path, small_chunks, 
 
     monkeypatch.setattr(chunkstore, "atomic_write", failing)
     feed(buf, 10, seed=1)
-    with pytest.raises(CheckpointError, match=r"checkpoint/latest: cannot write \(No space left on device\)"):
+    with pytest.raises(FileError, match=r"checkpoint/latest: cannot write \(No space left on device\)"):
         save_checkpoint(tmp_path, 2, LEARNER, buf, {}, {})
     assert chunk_files(tmp_path) == kept
     assert sorted(p.name for p in (tmp_path / "checkpoint").iterdir()) == ["chunks", "latest", "step-0000000001"]
@@ -250,7 +252,8 @@ FULL_DISK = """
 import resource, sys
 import numpy as np
 from pathlib import Path
-from jax_mario.storage.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from jax_mario.storage.checkpoint import load_checkpoint, save_checkpoint
+from jax_mario.storage.files import FileError
 from jax_mario.replay.buffer import ReplayBuffer
 
 run, learner = Path(sys.argv[1]), {"w": np.zeros(4)}
@@ -264,7 +267,7 @@ for _ in range(30):
     buf.add(obs + 1, 2, 0.5, obs, False)
 try:
     save_checkpoint(run, 2, learner, buf, {}, {})  # 50 rows: 1.4 MB, past the limit
-except CheckpointError as e:
+except FileError as e:
     print(e)
 restored = ReplayBuffer(200, (4, 84, 84), 1)
 print(load_checkpoint(run, learner, restored)["step"], len(restored))
@@ -295,7 +298,7 @@ import numpy as np
 from pathlib import Path
 from jax_mario.storage import chunkstore
 from jax_mario.storage.checkpoint import save_checkpoint
-sys.path.insert(0, sys.argv[2])
+sys.path[:0] = sys.argv[2:]  # this test module and the tests/ helpers it imports
 from test_chunkstore import LEARNER, MAKERS, feed
 
 chunkstore.CHUNK_BYTES, chunkstore.MAX_CHUNK_ROWS = 2000, 20  # many chunk files a checkpoint
@@ -313,7 +316,8 @@ def test_a_kill_at_any_moment_leaves_a_checkpoint_that_loads(tmp_path, delay):
     script = tmp_path / "killed.py"
     script.write_text(textwrap.dedent(KILLED))
     run = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, str(script), str(run), str(ROOT / "tests")], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, str(script), str(run), str(Path(__file__).parent), str(ROOT / "tests")],
+                            cwd=ROOT,
                             stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "1"  # started: the first checkpoint is complete
     time.sleep(delay)

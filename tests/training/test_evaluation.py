@@ -12,16 +12,17 @@ import jax
 import numpy as np
 import pytest
 from flax import serialization
+from runs import ROOT, rows, untimed
 
-from jax_mario.training import evaluation
-from jax_mario.cli.common import evaluate_main, train_main
+from jax_mario.cli.evaluate import evaluate_main
+from jax_mario.cli.export import export_main
+from jax_mario.cli.train import train_main
 from jax_mario.config import Config
 from jax_mario.envs.corridor import Corridor
 from jax_mario.envs.mario import make_env
-from jax_mario.playback.episodes import episode_rngs, play
-from jax_mario.storage.shipped import export_main
 from jax_mario.learner.networks import init_params, q_network
-from runs import ROOT, rows, untimed
+from jax_mario.playback.episodes import episode_rngs, play
+from jax_mario.training import evaluation
 
 # The corridor, small and quick: it learns to walk right within a few hundred agent steps.
 CORRIDOR = ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",

@@ -14,10 +14,10 @@ head learns here with every other lever on.
 
 import pytest
 
-from jax_mario.storage.checkpoint import load_params
 from jax_mario.config import Config
 from jax_mario.envs.corridor import ACTIONS, BAIT, OPTIMAL_RETURN
 from jax_mario.playback.episodes import evaluate
+from jax_mario.storage.checkpoint import load_params
 from jax_mario.training.build import make_environment
 from jax_mario.training.trainer import Trainer
 
@@ -56,7 +56,7 @@ def test_the_corridor_defeats_random_and_myopic_play(random_return):
 @pytest.mark.parametrize("variant", ["dqn", "dqn-target", "ddqn"])
 def test_each_variant_learns_the_corridor(variant, tmp_path, random_return):
     config = corridor_config(variant, tmp_path / variant)
-    assert Trainer(config, tmp_path / variant, progress_bar=False).run() == 0
+    assert Trainer(config, tmp_path / variant, progress_bar=False).run().exit_code == 0
     params = load_params(tmp_path / variant / "params.msgpack", num_actions=2)
     # The corridor is deterministic: one greedy episode is the greedy return.
     greedy = evaluate(make_environment(config), params, episodes=1, epsilon=0.0)["mean_reward"]
@@ -69,7 +69,7 @@ def test_prioritized_replay_learns_the_corridor(tmp_path, replay):
     (201 updates) keeps the test short, and still learns."""
     config = corridor_config("ddqn", tmp_path / replay).replace(priority="proportional", replay=replay,
                                                                 train_every=4)
-    assert Trainer(config, tmp_path / replay, progress_bar=False).run() == 0
+    assert Trainer(config, tmp_path / replay, progress_bar=False).run().exit_code == 0
     params = load_params(tmp_path / replay / "params.msgpack", num_actions=2)
     assert evaluate(make_environment(config), params, episodes=1, epsilon=0.0)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
 
@@ -79,7 +79,7 @@ def test_two_environments_learn_with_the_overlapped_loop(tmp_path):
     learn the corridor too."""
     loop = "overlapped"
     config = corridor_config("ddqn", tmp_path / loop).replace(num_envs=2, loop=loop)
-    assert Trainer(config, tmp_path / loop, progress_bar=False).run() == 0
+    assert Trainer(config, tmp_path / loop, progress_bar=False).run().exit_code == 0
     params = load_params(tmp_path / loop / "params.msgpack", num_actions=2)
     assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
 
@@ -92,7 +92,7 @@ def test_all_levers_together_learn_the_corridor(tmp_path):
         restarts="frontier", restart_prob=0.5, restart_cell=1, restart_every=1, priority="proportional",
         dueling=True)
     t = Trainer(config, tmp_path / "all", progress_bar=False)
-    assert t.run() == 0
+    assert t.run().exit_code == 0
     assert len(t.restarts.archive) >= 2  # cells were archived, and episodes began from them
     params = load_params(tmp_path / "all" / "params.msgpack", num_actions=2, dueling=True)
     assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
@@ -106,7 +106,7 @@ def test_the_demonstration_levers_learn_the_corridor(tmp_path):
         demo="search", restarts="backward", restart_prob=0.5, backward_first=1, backward_stride=1,
         backward_window=3, demo_pretrain=50, priority="proportional", dueling=True)
     t = Trainer(config, tmp_path / "demo", progress_bar=False)
-    assert t.run() == 0
+    assert t.run().exit_code == 0
     assert t.restarts.moves == [2, 1, 0]  # the corridor's demonstration is 4 moves: 3, then back to the start
     params = load_params(tmp_path / "demo" / "params.msgpack", num_actions=2, dueling=True)
     assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN

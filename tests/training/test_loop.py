@@ -14,17 +14,16 @@ import time
 import jax
 import numpy as np
 import pytest
-
-from jax_mario.cli.bench import main as bench_main
-from jax_mario.storage.checkpoint import load_checkpoint
-from jax_mario.cli.common import train_main
-from jax_mario.config import Config
-from jax_mario.replay.frames import FrameReplayBuffer
-from jax_mario.learner.updates import create_state
-from jax_mario.training.trainer import Trainer
-
 import runs
 from runs import ROOT
+
+from jax_mario.cli.bench import main as bench_main
+from jax_mario.cli.train import train_main
+from jax_mario.config import Config
+from jax_mario.learner.updates import create_state
+from jax_mario.replay.frames import FrameReplayBuffer
+from jax_mario.storage.checkpoint import load_checkpoint
+from jax_mario.training.trainer import Trainer
 
 SMALL = [*runs.SMALL, "--checkpoint-every", "1000", "--num-envs", "2"]
 
@@ -56,7 +55,7 @@ def test_the_run_does_not_depend_on_a_second_cpu_device(tmp_path):
     # In this process the overlapped loop acts on a second CPU device (conftest); a process
     # whose JAX started first has one device, shared by acting and learning.
     assert train(tmp_path / "two", "--total-steps", "200") == 0
-    code = ("import sys, jax; assert len(jax.devices()) == 1; from jax_mario.cli.common import train_main; "
+    code = ("import sys, jax; assert len(jax.devices()) == 1; from jax_mario.cli.train import train_main; "
             "sys.exit(train_main(sys.argv[1:]))")
     subprocess.run([sys.executable, "-c", code, *SMALL, "--run-dir", str(tmp_path / "one"), "--total-steps", "200"],
                    cwd=ROOT, check=True, capture_output=True)
@@ -91,14 +90,14 @@ def test_acting_params_lag_one_update_call_when_overlapped(tmp_path, loop):
     try:
         calls = 0
         for _ in range(30):
-            before, acting_before, updates = t.learner.params, t.acting, t.p.updates
+            before, acting_before, updates = t.learner.params, t.agent.acting, t.p.updates
             t.step()  # 2 agent steps: one update call once learning has started
             if t.p.updates == updates:
-                assert same_tree(t.acting, acting_before)
+                assert same_tree(t.agent.acting, acting_before)
                 continue
             calls += 1
             assert not same_tree(t.learner.params, before)
-            assert same_tree(t.acting, before if loop == "overlapped" else t.learner.params)
+            assert same_tree(t.agent.acting, before if loop == "overlapped" else t.learner.params)
         assert calls >= 20
     finally:
         t.close()
@@ -177,18 +176,18 @@ def test_ctrl_c_with_process_actors_checkpoints_and_resumes(tmp_path):
 def test_a_dead_worker_stops_the_run_with_a_checkpoint_that_resumes_exactly(tmp_path, capsys):
     config = Config(num_envs=2, actors="processes", buffer_size=300, stall_steps=8, train_every=2, target_every=50,
                     total_steps=160, checkpoint_every=10**6, seed=1)
-    assert Trainer(config, tmp_path / "one", progress_bar=False).run() == 0
+    assert Trainer(config, tmp_path / "one", progress_bar=False).run().exit_code == 0
 
     t = Trainer(config, tmp_path / "split", progress_bar=False)
     for _ in range(40):
         t.step()
     t.actors.procs[1].kill()
     t.actors.procs[1].join()
-    assert t.run() == 1
+    assert t.run().exit_code == 1
     err = capsys.readouterr().err
     assert "environment worker process 1 (exit code -9) died at agent step 80" in err and "--resume" in err
     assert (tmp_path / "split" / "checkpoint" / "latest").read_text() == "step-0000000080"
-    assert Trainer(config, tmp_path / "split", resume=True, progress_bar=False).run() == 0
+    assert Trainer(config, tmp_path / "split", resume=True, progress_bar=False).run().exit_code == 0
     assert rows(tmp_path / "one") == rows(tmp_path / "split")
     assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "split" / "params.msgpack").read_bytes()
 
@@ -213,8 +212,8 @@ def test_the_last_checkpoint_is_written_once_when_the_interval_divides_the_budge
 
     saves = []
     config = Config(env="corridor", buffer_size=300, learning_starts=10**6, total_steps=200, checkpoint_every=100)
-    assert Counting(config, tmp_path / "even", progress_bar=False).run() == 0
+    assert Counting(config, tmp_path / "even", progress_bar=False).run().exit_code == 0
     assert saves == [100, 200]
     saves.clear()
-    assert Counting(config.replace(total_steps=250), tmp_path / "odd", progress_bar=False).run() == 0
+    assert Counting(config.replace(total_steps=250), tmp_path / "odd", progress_bar=False).run().exit_code == 0
     assert saves == [100, 200, 250]

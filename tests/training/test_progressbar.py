@@ -2,8 +2,8 @@
 
 import re
 
-from jax_mario.training.state import Progress
 from jax_mario.training.progress_bar import ProgressBar, bar_unit, postfix
+from jax_mario.training.state import Progress
 
 
 def test_the_budget_picks_the_unit():
@@ -56,7 +56,7 @@ def test_no_refresh_until_an_episode_ends(capsys):
 
 
 def test_train_py_shows_agent_steps_of_its_budget(tmp_path, capsys):
-    from jax_mario.cli.common import train_main
+    from jax_mario.cli.train import train_main
 
     assert train_main(["--env", "corridor", "--buffer-size", "300", "--stall-steps", "8", "--total-steps", "120",
                        "--run-dir", str(tmp_path / "run")]) == 0

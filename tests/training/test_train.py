@@ -14,17 +14,20 @@ import jax
 import numpy as np
 import pytest
 from PIL import Image, ImageSequence
-
-from jax_mario.cli.plot import plot_main
-from jax_mario.analysis.plot import trailing_mean
-from jax_mario.storage.checkpoint import CheckpointError, load_checkpoint, load_params
-from jax_mario.cli.common import evaluate_main, train_main
-from jax_mario.replay.frames import FrameReplayBuffer
-from jax_mario.learner.updates import create_state
-from jax_mario.learner.networks import QNetwork
-from jax_mario.replay.buffer import ReplayBuffer
-from jax_mario.storage.rundir import CSV_COLUMNS
 from runs import ROOT, SMALL, rows, train, untimed
+
+from jax_mario.analysis.curves import trailing_mean
+from jax_mario.cli.evaluate import evaluate_main
+from jax_mario.cli.plot import plot_main
+from jax_mario.cli.train import train_main
+from jax_mario.learner.networks import QNetwork
+from jax_mario.learner.updates import create_state
+from jax_mario.replay.buffer import ReplayBuffer
+from jax_mario.replay.frames import FrameReplayBuffer
+from jax_mario.storage.checkpoint import load_checkpoint, load_params
+from jax_mario.storage.files import FileError
+from jax_mario.storage.rundir import CSV_COLUMNS
+
 
 def learner_and_replay(run_dir, variant="ddqn", buffer=300, replay="stacks"):
     state = create_state(jax.random.key(0), 5, variant=variant, target_every=50)
@@ -161,13 +164,13 @@ def test_bad_params_files(runs, tmp_path):
     good = runs["ddqn"] / "params.msgpack"
     (tmp_path / "half.msgpack").write_bytes(good.read_bytes()[:5000])
     (tmp_path / "text.msgpack").write_text("hello")
-    with pytest.raises(CheckpointError, match="half.msgpack: not a msgpack file, or truncated"):
+    with pytest.raises(FileError, match="half.msgpack: not a msgpack file, or truncated"):
         load_params(tmp_path / "half.msgpack")
-    with pytest.raises(CheckpointError, match="text.msgpack"):
+    with pytest.raises(FileError, match="text.msgpack"):
         load_params(tmp_path / "text.msgpack")
-    with pytest.raises(CheckpointError, match="params are for 5 actions, but the action set has 7"):
+    with pytest.raises(FileError, match="params are for 5 actions, but the action set has 7"):
         load_params(good, 7)
-    with pytest.raises(CheckpointError, match="no such file"):
+    with pytest.raises(FileError, match="no such file"):
         load_params(tmp_path / "missing.msgpack")
     assert evaluate_main([str(tmp_path / "half.msgpack")]) == 1
 
@@ -207,7 +210,7 @@ def test_evaluate_records_a_gif(runs, tmp_path, capsys):
 
 
 def test_saved_evaluations_are_kept_by_epsilon_and_scored_by_compare(runs, tmp_path, capsys):
-    from jax_mario.experiments import compare
+    from jax_mario.cli.compare import main as compare_main
 
     run = tmp_path / "dqn-seed1"
     shutil.copytree(runs["dqn"], run)
@@ -218,7 +221,7 @@ def test_saved_evaluations_are_kept_by_epsilon_and_scored_by_compare(runs, tmp_p
     saved = json.loads((run / "evaluate.json").read_text())
     assert saved == {"epsilon 0.02": printed["0.02"], "epsilon 0": printed["0"]}
     assert saved["epsilon 0.02"]["episodes"] == 3 and saved["epsilon 0"]["stall_steps"] == 8
-    assert compare.main([str(run), "--metric", "eval_max_x", "--json"]) == 0
+    assert compare_main([str(run), "--metric", "eval_max_x", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["epsilon"] == 0.02
     assert report["groups"]["dqn"]["scores"] == [printed["0.02"]["mean_max_x_pos"]]
@@ -262,7 +265,7 @@ def test_a_full_disk_stops_with_one_line_and_a_later_resume_works(tmp_path):
     d, ref = tmp_path / "run", tmp_path / "ref"
     assert train_main([*flags, "--run-dir", str(d), "--total-steps", "100"]) == 0
     limited = ("import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20)); "
-               "from jax_mario.cli.common import train_main; sys.exit(train_main(sys.argv[1:]))")
+               "from jax_mario.cli.train import train_main; sys.exit(train_main(sys.argv[1:]))")
     out = subprocess.run([sys.executable, "-c", limited, "--resume", str(d), "--total-steps", "300", "--no-progress"],
                          capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert out.returncode == 1, out.stderr[-2000:]
