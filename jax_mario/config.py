@@ -31,6 +31,7 @@ RESTART_WEIGHTS = ("count", "difficulty", "failures")
 DEMOS = ("none", "search")
 ACTORS = ("threads", "processes")
 LOOPS = ("overlapped", "sequential")
+NETWORKS = ("nature", "small")  # jax_mario.learner.networks.FEATURES' keys
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,10 @@ class Config:
                        REPLAYS)
     # -- levers beyond the paper, all off by default --------------------------------------------
     dueling: bool = _opt(False, "dueling head (Wang et al. 2016): Q = V + A - mean_a A")
+    network: str = _opt("nature", "Q-network size: nature (the paper's CNN) or small (a few filters, for tests)",
+                        NETWORKS)
+    augment_shift: int = _opt(0, "DrQ's random shift of every batch: pad by this many pixels, crop back (0 off; "
+                              "DrQ: 4)", bounds=NON_NEGATIVE)
     priority: str = _opt("none", "replay sampling: none (uniform) or proportional (Schaul et al. 2016)", PRIORITIES)
     priority_alpha: float = _opt(0.6, "prioritized replay: how much |TD error| shapes sampling (0: uniform)",
                                  bounds=NON_NEGATIVE)
@@ -142,6 +147,8 @@ class Config:
                               bounds=NON_NEGATIVE)
     demo_repairs: int = _opt(0, "with --demo search: K searches from one wrong action off the path to the flag",
                              bounds=NON_NEGATIVE)
+    demo_anneal: int = _opt(0, "with --demo: after the first greedy clear, share and margin fall to 0 over N agent "
+                            "steps (0 off)", bounds=NON_NEGATIVE)
     backward_first: int = _opt(10, "backward: the first start, in agent steps before the demonstration's end",
                                bounds=POSITIVE_INT)
     backward_stride: int = _opt(10, "backward: agent steps the start moves back by", bounds=POSITIVE_INT)
@@ -151,6 +158,8 @@ class Config:
                                 bounds=POSITIVE_INT)
     backward_spread: float = _opt(0.0, "backward: share of starts drawn uniformly from the current start to the end",
                                   bounds=UNIT)
+    backward_noise: int = _opt(0, "backward: up to K random actions after a demonstration start (0 off)",
+                               bounds=NON_NEGATIVE)
     # -- acting ------------------------------------------------------------------------------------
     num_envs: int = _opt(1, "environments stepped in parallel, every agent step counted (the paper: 1)",
                          bounds=POSITIVE_INT)
@@ -185,6 +194,8 @@ class Config:
                  "repairs are searched: give --demo search too")
         _require("restarts", self.restarts != "backward" or self.demo != "none",
                  "backward starts from a demonstration: give --demo search too")
+        _require("demo_anneal", self.demo_anneal == 0 or (self.demo != "none" and self.eval_every is not None),
+                 "anneals from the first greedy clear of an evaluation: give --demo and --eval-every too")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from jax_mario.config import ACTIONS, SCHEDULES, VARIANTS, Bounds, Config
+from jax_mario.config import ACTIONS, NETWORKS, SCHEDULES, VARIANTS, Bounds, Config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,10 +38,12 @@ def test_the_parts_accept_exactly_the_configs_choices():
     """The config owns the tuples; the pure learner keeps its own (it imports no config), so they must agree."""
     from jax_mario.envs.actions import ACTION_SETS
     from jax_mario.learner import schedules, updates
+    from jax_mario.learner.networks import FEATURES
 
     assert updates.VARIANTS == VARIANTS
     assert schedules.SCHEDULES == SCHEDULES
     assert tuple(ACTION_SETS) == ACTIONS
+    assert tuple(FEATURES) == NETWORKS
 
 
 def test_every_numeric_field_is_bounded_and_every_help_is_one_line():

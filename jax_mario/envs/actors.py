@@ -40,13 +40,21 @@ def _replay(env, seed: int | None, actions) -> np.ndarray:
     return obs
 
 
-def _restore(env, saves: dict, key, path):
+def _restore(env, saves: dict, key, path, after=()):
     """Return env to the save state ``saves[key]``, or, if this process has none, to the end of
-    ``path`` by replaying it from the level start (and keep that state); ``(obs, info)``."""
+    ``path`` by replaying it from the level start (and keep that state); then take the actions
+    ``after`` (a perturbed start). ``(obs, info)``, ``info["after"]`` the number of ``after`` taken:
+    all of them, or 0 when they ended the episode (then the saved state itself is the start)."""
     if key not in saves:
         _replay(env, None, path)
         saves[key] = env.snapshot()
-    return env.restore(saves[key])
+    obs, info = env.restore(saves[key])
+    for a in after:
+        obs, _, terminated, truncated, info = env.step(int(a))
+        if terminated or truncated:  # a perturbation that ends the episode starts nothing
+            obs, info = env.restore(saves[key])
+            return obs, {**info, "after": 0}
+    return obs, {**info, "after": len(after)}
 
 
 def _seed(seed: int | None, index: int) -> int | None:
@@ -68,9 +76,10 @@ class ThreadActors:
     def forget(self, index: int, key) -> None:
         self.saves.pop(key, None)
 
-    def restore(self, index: int, key, path):
-        """Put environment ``index`` in the state saved under ``key`` (see :func:`_restore`); ``(obs, info)``."""
-        return _restore(self.envs[index], self.saves, key, path)
+    def restore(self, index: int, key, path, after=()):
+        """Put environment ``index`` in the state saved under ``key``, then take ``after`` (see
+        :func:`_restore`); ``(obs, info)``."""
+        return _restore(self.envs[index], self.saves, key, path, after)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         """Reset every environment, the i-th with ``seed + i``; return the stacked observations."""
@@ -180,8 +189,8 @@ class ProcessActors:
     def forget(self, index: int, key) -> None:
         self._ask({index: ("forget", key)})
 
-    def restore(self, index: int, key, path):
-        (info,) = self._ask({index: ("restore", (key, [int(a) for a in path]))})
+    def restore(self, index: int, key, path, after=()):
+        (info,) = self._ask({index: ("restore", (key, [int(a) for a in path], [int(a) for a in after]))})
         return self.slots[index, 1].copy(), info
 
     def step(self, actions):

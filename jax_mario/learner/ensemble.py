@@ -24,7 +24,7 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 
-from jax_mario.learner.networks import Head, head_of, q_network, stacked_members
+from jax_mario.learner.networks import NATURE, Head, head_of, q_network, stacked_members
 
 
 def stack(members: Sequence) -> dict:
@@ -75,4 +75,5 @@ def _q_function(head: Head, stacked: bool):
 
 
 def _describe(head: Head) -> str:
-    return f"{'dueling' if head.dueling else 'plain'} head, {head.num_actions} actions"
+    size = "" if head.features == NATURE else f", features {head.features}"
+    return f"{'dueling' if head.dueling else 'plain'} head, {head.num_actions} actions{size}"

@@ -20,6 +20,10 @@ import jax
 import jax.numpy as jnp
 
 OBS_SHAPE = (4, 84, 84)
+NATURE = (32, 64, 64, 512)  # Mnih et al. (2015): the three convolutions' filters, the hidden layer's units
+# The sizes by name (jax_mario.config.NETWORKS, which must match): the paper's, and a few filters for the
+# tests whose point is bookkeeping, not learning (as Dopamine's tests inject a small network).
+FEATURES = {"nature": NATURE, "small": (4, 8, 8, 32)}
 
 
 def combine_streams(value: jax.Array, advantage: jax.Array) -> jax.Array:
@@ -42,48 +46,52 @@ class QNetwork(nn.Module):
 
     num_actions: int
     dueling: bool = False
+    features: tuple = NATURE  # filters of the three convolutions, units of the hidden layer(s)
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
         he = nn.initializers.kaiming_normal()
         # Frames arrive channel first as the environment stacks them; Flax convolves channels last.
         x = jnp.transpose(obs, (0, 2, 3, 1)).astype(jnp.float32) / 255.0
-        x = nn.relu(nn.Conv(32, (8, 8), strides=(4, 4), padding="VALID", kernel_init=he)(x))
-        x = nn.relu(nn.Conv(64, (4, 4), strides=(2, 2), padding="VALID", kernel_init=he)(x))
-        x = nn.relu(nn.Conv(64, (3, 3), strides=(1, 1), padding="VALID", kernel_init=he)(x))
+        c1, c2, c3, hidden = self.features
+        x = nn.relu(nn.Conv(c1, (8, 8), strides=(4, 4), padding="VALID", kernel_init=he)(x))
+        x = nn.relu(nn.Conv(c2, (4, 4), strides=(2, 2), padding="VALID", kernel_init=he)(x))
+        x = nn.relu(nn.Conv(c3, (3, 3), strides=(1, 1), padding="VALID", kernel_init=he)(x))
         x = x.reshape((x.shape[0], -1))
         if not self.dueling:
             # Auto-named Dense_0 / Dense_1, as every params file written before the dueling head.
-            x = nn.relu(nn.Dense(512, kernel_init=he)(x))
+            x = nn.relu(nn.Dense(hidden, kernel_init=he)(x))
             return nn.Dense(self.num_actions, kernel_init=he)(x)
         value = nn.Dense(1, kernel_init=he, name="value")(
-            nn.relu(nn.Dense(512, kernel_init=he, name="value_hidden")(x)))
+            nn.relu(nn.Dense(hidden, kernel_init=he, name="value_hidden")(x)))
         advantage = nn.Dense(self.num_actions, kernel_init=he, name="advantage")(
-            nn.relu(nn.Dense(512, kernel_init=he, name="advantage_hidden")(x)))
+            nn.relu(nn.Dense(hidden, kernel_init=he, name="advantage_hidden")(x)))
         return combine_streams(value, advantage)
 
 
 @functools.lru_cache(maxsize=None)
-def _cached_network(num_actions: int, dueling: bool) -> QNetwork:
-    return QNetwork(num_actions, dueling)
+def _cached_network(num_actions: int, dueling: bool, features: tuple) -> QNetwork:
+    return QNetwork(num_actions, dueling, features)
 
 
-def q_network(num_actions: int, dueling: bool = False) -> QNetwork:
+def q_network(num_actions: int, dueling: bool = False, features: tuple = NATURE) -> QNetwork:
     """One QNetwork per (action count, head): its ``apply`` then compares equal across learner
     states, so jitted functions that carry it as a static field are traced once.
 
     The arguments are normalised first: ``q_network(5)`` and ``q_network(5, dueling=False)``
     must be the same object, since bound methods compare their instance by identity.
     """
-    return _cached_network(int(num_actions), bool(dueling))
+    return _cached_network(int(num_actions), bool(dueling), tuple(int(f) for f in features))
 
 
-def init_params(key: jax.Array, num_actions: int, obs_shape: tuple[int, ...] = OBS_SHAPE, dueling: bool = False):
+def init_params(key: jax.Array, num_actions: int, obs_shape: tuple[int, ...] = OBS_SHAPE, dueling: bool = False,
+                features: tuple = NATURE):
     """Fresh params for :class:`QNetwork` from a JAX key.
 
-    1,686,693 numbers for five actions; 3,293,350 with the dueling head (Wang et al. 2016).
+    1,686,693 numbers for five actions; 3,293,350 with the dueling head (Wang et al. 2016);
+    14,873 for the small network's plain head.
     """
-    return QNetwork(num_actions, dueling).init(key, jnp.zeros((1, *obs_shape), jnp.uint8))
+    return q_network(num_actions, dueling, features).init(key, jnp.zeros((1, *obs_shape), jnp.uint8))
 
 
 class Head(NamedTuple):
@@ -91,15 +99,25 @@ class Head(NamedTuple):
 
     num_actions: int
     dueling: bool
+    features: tuple = NATURE
 
 
 def head_of(params) -> Head:
-    """The head and action count of a params pytree (``{"params": {...}}``), from its layer names.
+    """The head, action count and sizes of a params pytree (``{"params": {...}}``), from its layer names
+    and shapes.
 
     Works on restored state dicts, initialised params and ``jax.eval_shape`` templates alike, and on
     a stack of them (jax_mario.learner.ensemble); raises ValueError when the pytree holds neither head.
     """
-    return Head(int(_output_bias(params).shape[-1]), "advantage" in params["params"])
+    num_actions = int(_output_bias(params).shape[-1])  # ValueError for neither head
+    layers = params["params"]
+    dueling = "advantage" in layers
+    try:
+        sizes = [layers[f"Conv_{i}"]["bias"].shape[-1] for i in range(3)]
+        sizes.append(layers["value_hidden" if dueling else "Dense_0"]["bias"].shape[-1])
+    except (KeyError, TypeError, AttributeError, IndexError):
+        raise ValueError("not Q-network params (no params/Conv_0-2 and hidden layer)") from None
+    return Head(num_actions, dueling, tuple(int(n) for n in sizes))
 
 
 def stacked_members(params) -> int:

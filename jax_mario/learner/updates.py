@@ -26,7 +26,8 @@ import optax
 from flax import struct
 from flax.training import train_state
 
-from jax_mario.learner.networks import init_params, q_network
+from jax_mario.learner.augment import random_shift
+from jax_mario.learner.networks import NATURE, init_params, q_network
 from jax_mario.replay.batch import Batch
 
 VARIANTS = ("dqn", "dqn-target", "ddqn")  # jax_mario.config.VARIANTS, which must match (tests/test_config.py)
@@ -46,6 +47,8 @@ class LearnerState(train_state.TrainState):
     huber_delta: float = struct.field(pytree_node=False)
     margin: float = struct.field(pytree_node=False, default=0.8)
     margin_weight: float = struct.field(pytree_node=False, default=0.0)
+    shift: int = struct.field(pytree_node=False, default=0)  # DrQ's random-shift pad in pixels; 0 off
+    shift_seed: int = struct.field(pytree_node=False, default=0)
 
 
 def bootstrap_target(next_q_online, next_q_target, reward, done, gamma, double: bool):
@@ -93,17 +96,22 @@ def create_state(
     dueling: bool = False,
     margin: float = 0.8,
     margin_weight: float = 0.0,
+    features: tuple = NATURE,
+    shift: int = 0,
+    shift_seed: int = 0,
 ) -> LearnerState:
     """A fresh learner: He-initialised params from ``key``, target params equal to them, Adam.
 
-    ``dueling`` picks the dueling head of Wang et al. (2016), equation (9), over the paper's.
-    ``margin_weight`` > 0 adds :func:`large_margin_loss` on demonstration samples (DQfD).
+    ``dueling`` picks the dueling head of Wang et al. (2016), equation (9), over the paper's; ``features``
+    the network's sizes (the Nature CNN's by default, jax_mario.learner.networks.FEATURES).
+    ``margin_weight`` > 0 adds :func:`large_margin_loss` on demonstration samples (DQfD). ``shift`` > 0
+    trains on DrQ's random shifts of every batch (:func:`augmented`), drawn from ``shift_seed``.
     """
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}: valid choices are {', '.join(map(repr, VARIANTS))}")
-    params = init_params(key, num_actions, dueling=dueling)
+    params = init_params(key, num_actions, dueling=dueling, features=features)
     return LearnerState.create(
-        apply_fn=q_network(num_actions, dueling).apply,
+        apply_fn=q_network(num_actions, dueling, features).apply,
         params=params,
         tx=adam(lr),
         target_params=params,
@@ -113,6 +121,8 @@ def create_state(
         huber_delta=huber_delta,
         margin=margin,
         margin_weight=margin_weight,
+        shift=shift,
+        shift_seed=shift_seed,
     )
 
 
@@ -147,6 +157,19 @@ def loss_fn(params, state: LearnerState, batch: Batch, y: jax.Array):
     return losses.mean(), q_taken
 
 
+def augmented(state: LearnerState, batch: Batch) -> Batch:
+    """The batch an update trains on: itself, or with ``state.shift`` its states and next states each
+    shifted at random (DrQ, Kostrikov et al. 2021: the online and the target networks both see shifted
+    pictures, drawn apart). The draws are a function of the seed and the update count, so a resumed
+    run draws what it would have."""
+    if not state.shift:
+        return batch
+    key = jax.random.fold_in(jax.random.key(state.shift_seed), state.step)
+    online, target = jax.random.split(key)
+    return batch._replace(obs=random_shift(online, batch.obs, state.shift),
+                          next_obs=random_shift(target, batch.next_obs, state.shift))
+
+
 @jax.jit
 def update(state: LearnerState, batch: Batch) -> tuple[LearnerState, dict]:
     """One Adam step on the Huber loss of a batch; the target params follow every C updates.
@@ -156,6 +179,7 @@ def update(state: LearnerState, batch: Batch) -> tuple[LearnerState, dict]:
     Metrics: loss, mean Q of the taken actions, mean |TD error|, gradient norm, and each
     sample's |TD error| (``abs_td``, shape (B,): the new priorities of prioritized replay).
     """
+    batch = augmented(state, batch)
     y = td_targets(state, batch)
     (loss, q_taken), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params, state, batch, y)
     new = state.apply_gradients(grads=grads)

@@ -8,8 +8,8 @@ DQfD instead draws both from one prioritized buffer with a bonus on the demonstr
 priorities, so their share of the batch floats with the TD errors; a fixed share keeps the
 demonstration in every batch whatever the priorities do, and is one number to report.
 
-The batch marks the store's samples in ``Batch.demo``: the learner's large-margin loss
-applies to them alone. Their importance weight is 1, the largest prioritized replay gives.
+The batch marks the store's samples in ``Batch.demo`` (1, or ``margin_scale`` while the demonstration
+is annealed, jax_mario.training.demo_anneal): the learner's large-margin loss applies to them alone. Their importance weight is 1, the largest prioritized replay gives.
 Host-side: no JAX.
 """
 
@@ -62,6 +62,7 @@ class DemoReplay:
         if not 0 <= share < 1:
             raise ValueError(f"invalid demonstration share {share}: must be in [0, 1)")
         self.agent, self.store, self.share = agent, store, float(share)
+        self.margin_scale = 1.0  # the large-margin loss's weight on each demonstration sample, as marked in demo
         self._split: list[int] = []  # each drawn batch's agent part, until update_priorities
 
     def __len__(self) -> int:
@@ -93,7 +94,7 @@ class DemoReplay:
         shown = self._draw(k)
         self._split.append(batch_size - k)
         weight = None if own.weight is None else np.concatenate([own.weight, np.ones(k, own.weight.dtype)])
-        demo = np.concatenate([np.zeros(batch_size - k, np.float32), np.ones(k, np.float32)])
+        demo = np.concatenate([np.zeros(batch_size - k, np.float32), np.full(k, self.margin_scale, np.float32)])
         fields = [np.concatenate([a, b]) for a, b in zip(own[:6], shown[:6])]
         return Batch(*fields, weight=weight, demo=demo)
 

@@ -22,14 +22,19 @@ The rule, with tau the start (agent steps into the demonstration):
   [tau, end) instead (Salimans & Chen's released code draws 20 % so, ``frac_sample``): the path
   already learned stays in practice from every point of it, each time with the exploration's
   own perturbations, where the starts at tau alone only revisit it by following it. These
-  starts never count for tau's move.
+  starts never count for tau's move;
+- with ``noise`` K > 0, a start from the demonstration is perturbed: k ~ U{0..K} uniformly random
+  actions are taken from its state before the episode begins (none kept if they end it), so that
+  the agent practises recovering from states just off the path, as its own mistakes and sticky
+  actions put it there (the perturbation probe's wrong action, at the start). They count for tau:
+  the start moves back once the agent reaches the flag from tau's perturbed states often enough.
 
 Host-side: no JAX. Its position, counts and draws are JSON in every checkpoint.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -49,13 +54,15 @@ class Start:
     """Where environment i's episode under way began: a tau, or None for the level start."""
 
     tau: int | None = None
+    noise: list = field(default_factory=list)  # the perturbation's actions taken after the state at tau
 
 
 class BackwardRestarts(LevelStart):
     """The curriculum's position, the outcomes at it and each environment's start (see the module doc)."""
 
     def __init__(self, demo_actions: list, num_envs: int, prob: float, seed: int, first: int = 10,
-                 stride: int = 10, rate: float = 0.5, window: int = 10, spread: float = 0.0):
+                 stride: int = 10, rate: float = 0.5, window: int = 10, spread: float = 0.0, noise: int = 0,
+                 num_actions: int = 5):
         if not demo_actions:
             raise ValueError("the backward curriculum needs a demonstration with at least one action")
         if not 0 <= prob <= 1 or not 0 < rate <= 1 or not 0 <= spread <= 1 or min(first, stride, window) < 1:
@@ -63,6 +70,7 @@ class BackwardRestarts(LevelStart):
                              f"(rate > 0), first {first}, stride {stride} and window {window} >= 1")
         self.demo = [int(a) for a in demo_actions]
         self.prob, self.stride, self.rate, self.window, self.spread = prob, stride, rate, window, spread
+        self.noise, self.num_actions = int(noise), int(num_actions)
         self.tau = max(0, len(self.demo) - first)
         self.outcomes: list[int] = []  # flags of the ended episodes started from the current tau
         self.moves: list[int] = []  # every tau the start moved to, in order
@@ -84,17 +92,23 @@ class BackwardRestarts(LevelStart):
         s = self.starts[i]
         from_demo = self.rng.random() < self.prob  # drawn at every episode end, so the stream of draws is fixed
         if not from_demo or self.tau == 0:
-            s.tau = None
+            s.tau, s.noise = None, []
             return None
         s.tau = self.tau
-        # The second draw only with a spread, so that runs without one keep their stream of draws.
+        # The further draws only with a spread or noise, so that runs without keep their stream of draws.
         if self.spread and self.rng.random() < self.spread:
             s.tau = int(self.rng.integers(self.tau, len(self.demo)))
-        return actors.restore(i, ("demo", s.tau), self.demo[:s.tau])
+        noise = []
+        if self.noise:
+            k = int(self.rng.integers(0, self.noise + 1))
+            noise = [int(a) for a in self.rng.integers(0, self.num_actions, k)]
+        obs, info = actors.restore(i, ("demo", s.tau), self.demo[:s.tau], noise)
+        s.noise = noise[:info.get("after", 0)]
+        return obs, info
 
     def path(self, i: int) -> list:
         tau = self.starts[i].tau
-        return [] if tau is None else self.demo[:tau]
+        return [] if tau is None else self.demo[:tau] + self.starts[i].noise
 
     def state(self) -> dict:
         return {"tau": self.tau, "outcomes": list(self.outcomes), "moves": list(self.moves),

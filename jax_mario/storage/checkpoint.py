@@ -114,7 +114,7 @@ def load_params(path: Path, num_actions: int | None = None, dueling: bool | None
     """
     restored = _restore_msgpack(Path(path))
     try:
-        found, found_dueling = head_of(restored)
+        found, found_dueling, features = head_of(restored)
         members = stacked_members(restored)
     except (ValueError, TypeError):
         raise FileError(f"{path}: does not hold Q-network params "
@@ -124,8 +124,8 @@ def load_params(path: Path, num_actions: int | None = None, dueling: bool | None
         raise FileError(f"{path}: {mismatch}")
     if num_actions is not None and found != num_actions:
         raise FileError(f"{path}: params are for {found} actions, but the action set has {num_actions}")
-    template = jax.eval_shape(functools.partial(init_params, num_actions=found, dueling=found_dueling),
-                              jax.random.key(0))
+    template = jax.eval_shape(functools.partial(init_params, num_actions=found, dueling=found_dueling,
+                                                features=features), jax.random.key(0))
     what = f"{'dueling ' if found_dueling else ''}Q-network params for {found} actions"
     if members:  # a snapshot ensemble (jax_mario.learner.ensemble): every array gains a leading axis of K
         template = jax.tree.map(lambda x: jax.ShapeDtypeStruct((members, *x.shape), x.dtype), template)

@@ -20,6 +20,7 @@ import jax
 import numpy as np
 
 from jax_mario.config import Config
+from jax_mario.learner.networks import FEATURES
 from jax_mario.learner.policy import make_stepped_policy
 from jax_mario.learner.schedules import epsilon_at, make_schedule
 from jax_mario.learner.updates import create_state, pretrain, update, update_many
@@ -32,7 +33,8 @@ def make_learner(config: Config, key, num_actions: int):
     """A fresh learner state with a config's settings (the margin loss only with a demonstration)."""
     return create_state(key, num_actions, config.variant, config.lr, config.gamma, config.target_every,
                         config.huber_delta, dueling=config.dueling, margin=config.demo_margin,
-                        margin_weight=config.demo_margin_weight if config.demo != "none" else 0.0)
+                        margin_weight=config.demo_margin_weight if config.demo != "none" else 0.0,
+                        features=FEATURES[config.network], shift=config.augment_shift, shift_seed=config.seed)
 
 
 class Agent:

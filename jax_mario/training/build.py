@@ -16,6 +16,7 @@ from jax_mario.replay.demonstration import DemoReplay, fill_store
 from jax_mario.replay.frames import FrameReplayBuffer
 from jax_mario.replay.prioritized import PrioritizedReplay
 from jax_mario.starts.level_start import LevelStart
+from jax_mario.training.demo_anneal import AnnealedDemonstration, FixedDemonstration
 
 
 def make_environment(config: Config, render_mode: str | None = None, sticky: float = 0.0):
@@ -87,7 +88,7 @@ def make_replay(config: Config, obs_shape: tuple[int, ...], demo: Demo | None = 
     return DemoReplay(buffer, store, config.demo_share)
 
 
-def make_starts(config: Config, demo: Demo | None = None):
+def make_starts(config: Config, demo: Demo | None = None, num_actions: int = 5):
     """Where a config's episodes start: the level start (the paper), the frontier archive of save
     states (Go-Explore, jax_mario.starts.frontier) or the backward curriculum over the demonstration
     (Salimans & Chen 2018, jax_mario.starts.backward)."""
@@ -96,10 +97,18 @@ def make_starts(config: Config, demo: Demo | None = None):
 
         return BackwardRestarts(demo.actions, config.num_envs, config.restart_prob, config.seed, config.backward_first,
                                 config.backward_stride, config.backward_rate, config.backward_window,
-                                config.backward_spread)
+                                config.backward_spread, config.backward_noise, num_actions)
     if config.restarts == "frontier":
         from jax_mario.starts.frontier import FrontierRestarts
 
         return FrontierRestarts(config.num_envs, config.restart_prob, config.restart_cell, config.restart_every,
                                 config.seed, config.restart_weights, config.restart_reach)
     return LevelStart()
+
+
+def make_demo_schedule(config: Config):
+    """How the demonstration's share and margin weight move: fixed (DQfD), or annealed from the first
+    greedy clear (``--demo-anneal``, jax_mario.training.demo_anneal)."""
+    if config.demo_anneal:
+        return AnnealedDemonstration(config.demo_share, config.demo_anneal)
+    return FixedDemonstration()

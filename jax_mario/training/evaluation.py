@@ -105,6 +105,7 @@ class NoEvaluation:
     """Without --eval-every: never due, nothing kept."""
 
     last = None  # the latest row (the progress bar shows it)
+    first_clear = None  # agent steps of the first greedy clear
 
     def due(self, before: int, after: int) -> bool:
         return False
@@ -126,6 +127,7 @@ class Evaluation(NoEvaluation):
         self.best = state.get("best")  # the best row so far, or None
         self.last = state.get("last")  # the latest row, or None (the progress bar shows it)
         self.seconds = float(state.get("seconds", 0.0))  # all evaluations' wall seconds
+        self.first_clear = state.get("first_clear")  # agent steps of the first greedy clear, or None
         self.players = Players(config, min(config.eval_episodes + 1, MAX_SLOTS), apply_fn)
         keep = self.rows if state else None  # a resumed run cuts the file back to its checkpoint's rows
         self.log = rundir.CsvLog(self.run_dir / "evaluations.csv", rundir.EVAL_COLUMNS, keep)
@@ -151,6 +153,8 @@ class Evaluation(NoEvaluation):
             self._keep(params, row, BEST, BEST_ROW)
             self.best = row
         if row["greedy_flag"]:
+            if self.first_clear is None:
+                self.first_clear = agent_steps
             self._keep(params, row, CLEAR, CLEAR_ROW)
             if c.keep_clears:
                 name = snapshot_name(agent_steps)
@@ -164,7 +168,8 @@ class Evaluation(NoEvaluation):
         atomic_write(self.run_dir / row_file, json.dumps(row, indent=1).encode())
 
     def state(self) -> dict:
-        return {"rows": self.rows, "best": self.best, "last": self.last, "seconds": self.seconds}
+        return {"rows": self.rows, "best": self.best, "last": self.last, "seconds": self.seconds,
+                "first_clear": self.first_clear}
 
     def close(self) -> None:
         self.log.close()

@@ -40,6 +40,7 @@ from jax_mario.training.agent import Agent
 from jax_mario.training.build import (
     demo_cache,
     make_demo,
+    make_demo_schedule,
     make_environment,
     make_replay,
     make_starts,
@@ -83,7 +84,8 @@ class Trainer:
         self.agent = Agent(config, num_actions, make_replay(config, obs_shape, self.demo))
         self.actors = make_actors(config.actors, functools.partial(make_environment, config), config.num_envs,
                                   obs_shape)
-        self.restarts = make_starts(config, self.demo)
+        self.restarts = make_starts(config, self.demo, num_actions)
+        self.demo_schedule = make_demo_schedule(config)
         try:
             self.p = Progress(envs=[Episode(start_x_pos=self.level_start_x) for _ in range(config.num_envs)])
             self.obs = self.actors.reset(seed=config.seed)
@@ -189,6 +191,7 @@ class Trainer:
                                      bool(terminated[i] or truncated[i]), bool(infos[i].get("flag_get")))
         before = p.steps
         p.steps += len(p.envs)
+        self.demo_schedule.apply(agent.replay, p.steps, self.evaluation.first_clear)
         p.updates += agent.learn(before, p.steps)
         self.obs = obs
         for i in np.flatnonzero(terminated | truncated):

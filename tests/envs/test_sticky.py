@@ -39,6 +39,7 @@ def test_training_steps_the_repeated_action_and_replays_the_chosen_one(tmp_path)
     import jax
     from runs import train
 
+    from jax_mario.learner.networks import FEATURES
     from jax_mario.learner.updates import create_state
     from jax_mario.replay.buffer import ReplayBuffer
     from jax_mario.storage.checkpoint import load_checkpoint
@@ -48,7 +49,8 @@ def test_training_steps_the_repeated_action_and_replays_the_chosen_one(tmp_path)
     assert train(d, "--train-sticky", "0.5", "--total-steps", "120", "--epsilon-start", "1", "--epsilon-end", "1",
                  "--replay", "stacks", "--checkpoint-every", "1000", "--stall-steps", "1000") == 0
     replay = ReplayBuffer(300, (4, 84, 84), 0)
-    loaded = load_checkpoint(d, create_state(jax.random.key(0), 5, variant="ddqn", target_every=50), replay)
+    loaded = load_checkpoint(d, create_state(jax.random.key(0), 5, variant="ddqn", target_every=50,
+                                               features=FEATURES["small"]), replay)
     executed = loaded["progress"]["envs"][0]["actions"]  # the episode under way: what the emulator played
     k = len(executed)
     assert 20 <= k <= 120, "the checkpoint should fall inside an episode of some length"

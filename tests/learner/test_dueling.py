@@ -14,6 +14,7 @@ from jax_mario.cli.evaluate import evaluate_main
 from jax_mario.cli.train import train_main
 from jax_mario.config import Config
 from jax_mario.learner.networks import (
+    Head,
     QNetwork,
     combine_streams,
     head_of,
@@ -146,17 +147,17 @@ def test_dueling_he_initialisation():
 
 
 def test_head_of_and_the_cached_networks():
-    assert head_of(init_params(jax.random.key(0), 5)) == (5, False)
-    assert head_of(init_params(jax.random.key(0), 2, dueling=True)) == (2, True)
+    assert head_of(init_params(jax.random.key(0), 5)) == Head(5, False)
+    assert head_of(init_params(jax.random.key(0), 2, dueling=True)) == Head(2, True)
     template = jax.eval_shape(lambda k: init_params(k, 7, dueling=True), jax.random.key(0))
-    assert head_of(template) == (7, True)
+    assert head_of(template) == Head(7, True)
     with pytest.raises(ValueError, match="not Q-network params"):
         head_of({"params": {"Conv_0": {}}})
     assert q_network(5) is q_network(5, dueling=False) is q_network(np.int64(5), 0)
     assert q_network(5, dueling=True) is q_network(5, True) and q_network(5, True) != q_network(5)
     state = create_state(jax.random.key(0), 5, dueling=True)
-    assert state.apply_fn == q_network(5, True).apply and head_of(state.params) == (5, True)
-    assert head_of(create_state(jax.random.key(0), 5).params) == (5, False)
+    assert state.apply_fn == q_network(5, True).apply and head_of(state.params) == Head(5, True)
+    assert head_of(create_state(jax.random.key(0), 5).params) == Head(5, False)
 
 
 # -- the update ------------------------------------------------------------------------------
@@ -197,9 +198,9 @@ def params_files(tmp_path_factory):
 
 def test_load_params_reads_the_head_and_refuses_the_other(params_files):
     plain, dueling = params_files[False], params_files[True]
-    assert head_of(load_params(plain)) == (5, False) and head_of(load_params(dueling)) == (5, True)
-    assert head_of(load_params(dueling, 5, dueling=True)) == (5, True)
-    assert head_of(load_params(plain, 5, dueling=False)) == (5, False)
+    assert head_of(load_params(plain)) == Head(5, False) and head_of(load_params(dueling)) == Head(5, True)
+    assert head_of(load_params(dueling, 5, dueling=True)) == Head(5, True)
+    assert head_of(load_params(plain, 5, dueling=False)) == Head(5, False)
     with pytest.raises(FileError) as e:
         load_params(dueling, 5, dueling=False)
     assert str(e.value) == f"{dueling}: {DUELING_TO_PLAIN}"
@@ -220,7 +221,7 @@ def test_a_learner_checkpoint_of_one_head_is_refused_by_the_other(tmp_path):
         assert str(e.value) == f"{run}/checkpoint/step-0000000010/learner.msgpack: " + (
             DUELING_TO_PLAIN if saved else PLAIN_TO_DUELING)
         loaded = load_checkpoint(run, create_state(jax.random.key(1), 5, dueling=saved), replay)
-        assert head_of(loaded["learner"].params) == (5, saved)
+        assert head_of(loaded["learner"].params) == Head(5, saved)
 
 
 @pytest.mark.parametrize("saved", [True, False])
@@ -261,7 +262,7 @@ def test_a_dueling_corridor_run_resumes_exactly(tmp_path, capsys):
     assert train_main(["--resume", str(split), "--total-steps", "200", "--no-progress"]) == 0
     assert json.loads((split / "config.json").read_text())["config"]["dueling"] is True
 
-    assert head_of(load_params(one / "params.msgpack", 2, dueling=True)) == (2, True)
+    assert head_of(load_params(one / "params.msgpack", 2, dueling=True)) == Head(2, True)
     assert (one / "params.msgpack").read_bytes() == (split / "params.msgpack").read_bytes()
     a, b = untimed(rows(one)), untimed(rows(split))
     assert len(a) == len(b) >= 5 and a == b

@@ -15,7 +15,13 @@ from jax_mario.cli.export import export_main
 from jax_mario.cli.perturb import perturb_main
 from jax_mario.cli.train import train_main
 from jax_mario.learner.ensemble import q_values, stack, unstack
-from jax_mario.learner.networks import head_of, init_params, q_network, stacked_members
+from jax_mario.learner.networks import (
+    Head,
+    head_of,
+    init_params,
+    q_network,
+    stacked_members,
+)
 from jax_mario.storage.checkpoint import load_params, save_params
 from jax_mario.storage.files import FileError
 from jax_mario.storage.shipped import load_policy
@@ -76,7 +82,7 @@ def test_an_ensemble_plays_the_mean_of_its_members_own_q_values(dueling):
     obs = frames(4, seed=1)
     own = [np.asarray(q_network(5, dueling).apply(m, obs)) for m in members]
     stacked = stack(members)
-    assert head_of(stacked) == (5, dueling) and stacked_members(stacked) == 3 and stacked_members(members[0]) == 0
+    assert head_of(stacked) == Head(5, dueling) and stacked_members(stacked) == 3 and stacked_members(members[0]) == 0
     np.testing.assert_allclose(np.asarray(q_values(stacked, obs)), np.mean(own, axis=0), rtol=1e-5, atol=1e-5)
     # One member is that member, to the bit; a stack comes apart into its members.
     np.testing.assert_array_equal(np.asarray(q_values(stack(members[:1]), obs)), own[0])

@@ -93,7 +93,7 @@ def test_following_the_greedy_leader_plays_the_same_episodes_on_the_emulator():
 
 
 def test_rows_and_best_snapshot_of_hand_made_policies(tmp_path):
-    config = Config(env="corridor", eval_every=10, eval_episodes=4, eval_epsilon=0.0, seed=3)
+    config = Config(env="corridor", eval_every=10, eval_episodes=4, eval_epsilon=0.0, seed=3, network="small")
     policies = iter([LEFT, RIGHT, LEFT, RIGHT])
     ev = evaluation.Evaluation(config, tmp_path, lambda params, obs: constant_q(params["a"])(params, obs))
     try:

@@ -20,6 +20,7 @@ from runs import ROOT
 from jax_mario.cli.bench import main as bench_main
 from jax_mario.cli.train import train_main
 from jax_mario.config import Config
+from jax_mario.learner.networks import FEATURES
 from jax_mario.learner.updates import create_state
 from jax_mario.replay.frames import FrameReplayBuffer
 from jax_mario.storage.checkpoint import load_checkpoint
@@ -65,7 +66,7 @@ def test_the_run_does_not_depend_on_a_second_cpu_device(tmp_path):
 
 def test_two_environments_keep_their_transitions_apart(tmp_path):
     # No learning: epsilon stays 1, so the two environments play different random actions.
-    config = Config(num_envs=2, buffer_size=300, replay="stacks", stall_steps=8, learning_starts=10**6,
+    config = Config(num_envs=2, buffer_size=300, replay="stacks", stall_steps=8, learning_starts=10**6, network="small",
                     total_steps=200, checkpoint_every=10**6, seed=3)
     t = Trainer(config, tmp_path / "run", progress_bar=False)
     try:
@@ -84,7 +85,7 @@ def test_two_environments_keep_their_transitions_apart(tmp_path):
 
 @pytest.mark.parametrize("loop", ["overlapped", "sequential"])
 def test_acting_params_lag_one_update_call_when_overlapped(tmp_path, loop):
-    config = Config(env="corridor", loop=loop, num_envs=2, buffer_size=200, batch_size=8, learning_starts=8,
+    config = Config(env="corridor", loop=loop, num_envs=2, buffer_size=200, batch_size=8, learning_starts=8, network="small",
                     train_every=2, checkpoint_every=10**6, seed=0)
     t = Trainer(config, tmp_path / loop, progress_bar=False)
     try:
@@ -108,7 +109,7 @@ def test_resume_equals_one_go_with_two_environments_overlapped(tmp_path):
     flags = ("--loop", "overlapped", "--n-step", "2", "--replay", "frames")
     assert train(one, "--total-steps", "480", *flags) == 0
     assert train(split, "--total-steps", "240", *flags) == 0
-    template = create_state(jax.random.key(0), 5, target_every=50)
+    template = create_state(jax.random.key(0), 5, target_every=50, features=FEATURES["small"])
     mid = load_checkpoint(split, template, FrameReplayBuffer(300, (4, 84, 84), 0))
     assert all(e["actions"] for e in mid["progress"]["envs"]), "both environments should be inside an episode"
     assert mid["acting"] is not None and not same_tree(mid["acting"], mid["learner"].params)
@@ -175,6 +176,7 @@ def test_ctrl_c_with_process_actors_checkpoints_and_resumes(tmp_path):
 
 def test_a_dead_worker_stops_the_run_with_a_checkpoint_that_resumes_exactly(tmp_path, capsys):
     config = Config(num_envs=2, actors="processes", buffer_size=300, stall_steps=8, train_every=2, target_every=50,
+                    network="small",
                     total_steps=160, checkpoint_every=10**6, seed=1)
     assert Trainer(config, tmp_path / "one", progress_bar=False).run().exit_code == 0
 

@@ -20,7 +20,7 @@ from jax_mario.analysis.curves import trailing_mean
 from jax_mario.cli.evaluate import evaluate_main
 from jax_mario.cli.plot import plot_main
 from jax_mario.cli.train import train_main
-from jax_mario.learner.networks import QNetwork
+from jax_mario.learner.networks import FEATURES, q_network
 from jax_mario.learner.updates import create_state
 from jax_mario.replay.buffer import ReplayBuffer
 from jax_mario.replay.frames import FrameReplayBuffer
@@ -30,7 +30,7 @@ from jax_mario.storage.rundir import CSV_COLUMNS
 
 
 def learner_and_replay(run_dir, variant="ddqn", buffer=300, replay="stacks"):
-    state = create_state(jax.random.key(0), 5, variant=variant, target_every=50)
+    state = create_state(jax.random.key(0), 5, variant=variant, target_every=50, features=FEATURES["small"])
     replay = (FrameReplayBuffer if replay == "frames" else ReplayBuffer)(buffer, (4, 84, 84), 0)
     return load_checkpoint(run_dir, state, replay), replay
 
@@ -72,7 +72,8 @@ def test_a_run_writes_every_file(runs, variant):
     # The export loads back into the network and reproduces the trained Q-values.
     params = load_params(d / "params.msgpack")
     obs = replay.obs[:8]
-    np.testing.assert_array_equal(QNetwork(5).apply(params, obs), QNetwork(5).apply(loaded["learner"].params, obs))
+    net = q_network(5, False, FEATURES["small"])  # the runs train the small network (runs.SMALL)
+    np.testing.assert_array_equal(net.apply(params, obs), net.apply(loaded["learner"].params, obs))
 
 
 @pytest.mark.parametrize("replay", ["stacks", "frames"])
