@@ -106,7 +106,8 @@ def test_the_host_side_parts_import_no_jax():
                "starts.frontier", "training.build", "config", "storage.rundir", "cli.common", "presets",
                "bench.runs", "analysis.episode_stats", "analysis.compare_figure", "experiments.compare",
                "experiments.grid", "cli.sweep", "experiments.sweep", "analysis.eval_stats", "demo.search",
-               "replay.demonstration", "starts.backward", "variants", "learner.schedules", "envs.sticky"]
+               "replay.demonstration", "starts.backward", "starts.level_start", "learner.schedules", "envs.sticky",
+               "storage.files", "cli.train", "cli.compare", "training.demo_anneal"]
     code = ("import sys\n" + "".join(f"import jax_mario.{m}\n" for m in modules)
             + "print(sorted({m.split('.')[0] for m in sys.modules} & {'jax', 'jaxlib', 'flax', 'optax'}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

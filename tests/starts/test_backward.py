@@ -143,7 +143,7 @@ def test_noise_perturbs_each_start_from_the_demonstration_and_the_path_replays_i
     c.start(actors, 0)
     copy = BackwardRestarts(DEMO, 1, prob=1.0, seed=0, first=20, noise=3, num_actions=5)
     copy.load_state(json.loads(json.dumps(c.state())))
-    assert copy.path(0) == c.path(0) and [copy.start(Restores(), 0) for _ in range(5)] is not None
+    assert copy.path(0) == c.path(0) and [copy.start(Restores(), 0) for _ in range(5)] != None
     # Without noise: not one extra draw (the runs before the lever keep their starts).
     plain, noisy = BackwardRestarts(DEMO, 1, prob=1.0, seed=9), BackwardRestarts(DEMO, 1, prob=1.0, seed=9, noise=2)
     plain.start(Restores(), 0), noisy.start(Restores(), 0)

@@ -11,7 +11,11 @@ from jax_mario.config import Config
 from jax_mario.replay.buffer import ReplayBuffer
 from jax_mario.replay.demonstration import DemoReplay
 from jax_mario.training.build import make_demo_schedule
-from jax_mario.training.demo_anneal import AnnealedDemonstration, FixedDemonstration, anneal_factor
+from jax_mario.training.demo_anneal import (
+    AnnealedDemonstration,
+    FixedDemonstration,
+    anneal_factor,
+)
 
 
 def test_the_schedule_by_hand():

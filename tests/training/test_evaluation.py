@@ -22,6 +22,7 @@ from jax_mario.envs.corridor import Corridor
 from jax_mario.envs.mario import make_env
 from jax_mario.learner.networks import init_params, q_network
 from jax_mario.playback.episodes import episode_rngs, play
+from jax_mario.storage import rundir
 from jax_mario.training import evaluation
 
 # The corridor, small and quick: it learns to walk right within a few hundred agent steps.
@@ -107,12 +108,13 @@ def test_rows_and_best_snapshot_of_hand_made_policies(tmp_path):
         assert (row["agent_steps"], row["episodes"], row["wall_seconds"]) == (10 * k, k, k)
     assert [int(r["agent_steps"]) for r in eval_rows(tmp_path)] == [10, 20, 30, 40]
     # Best: the first right-walking one; the second only ties it. Clear: the latest greedy clear.
-    assert evaluation.read_best(tmp_path)["agent_steps"] == 20
+    assert rundir.read_best(tmp_path)["agent_steps"] == 20
     assert serialization.msgpack_restore((tmp_path / "best.msgpack").read_bytes()) == {"a": RIGHT, "k": 2}
-    assert evaluation.read_best(tmp_path, "clear") == got[3]
+    assert rundir.read_best(tmp_path, "clear") == got[3]
     assert serialization.msgpack_restore((tmp_path / "clear.msgpack").read_bytes()) == {"a": RIGHT, "k": 4}
     assert ev.state() == {"rows": 4, "best": got[1], "last": got[3],
-                          "seconds": pytest.approx(sum(r["eval_seconds"] for r in got))}
+                          "seconds": pytest.approx(sum(r["eval_seconds"] for r in got)),
+                          "first_clear": 20}  # the first greedy clear: where --demo-anneal begins
 
 
 def test_the_schedule_with_several_envs_and_updates_per_call_and_nothing_enters_training(tmp_path):
@@ -143,7 +145,7 @@ def test_best_msgpack_holds_the_params_of_the_best_row(learned, tmp_path):
     evals = eval_rows(learned)
     scores = [(float(r["win_rate"]), float(r["mean_max_x"])) for r in evals]
     first_best = evals[scores.index(max(scores))]
-    best = evaluation.read_best(learned)
+    best = rundir.read_best(learned)
     assert best["agent_steps"] == int(first_best["agent_steps"]) and best["win_rate"] == 1.0
     assert 50 < best["agent_steps"] < 400  # it learned during the run
     # The run is deterministic: trained to that step alone, its params are best.msgpack.
@@ -154,7 +156,7 @@ def test_best_msgpack_holds_the_params_of_the_best_row(learned, tmp_path):
 
 def test_clear_msgpack_holds_the_params_of_the_latest_greedy_clear(learned, tmp_path):
     clears = [r for r in eval_rows(learned) if r["greedy_flag"] == "1"]
-    clear = evaluation.read_best(learned, "clear")
+    clear = rundir.read_best(learned, "clear")
     assert clears and clear["agent_steps"] == int(clears[-1]["agent_steps"]) and clear["greedy_flag"] == 1
     assert train_main([*CORRIDOR, "--run-dir", str(tmp_path / "to-clear"), "--total-steps",
                        str(clear["agent_steps"])]) == 0
@@ -182,7 +184,7 @@ def test_a_run_killed_between_evaluations_resumes_to_the_same_rows(learned, tmp_
     for name in ("params.msgpack", "best.msgpack", "clear.msgpack"):
         assert (d / name).read_bytes() == (learned / name).read_bytes()
     for which in ("best", "clear"):  # the rows, but for their wall-clock seconds
-        assert evaluation.read_best(d, which)["agent_steps"] == evaluation.read_best(learned, which)["agent_steps"]
+        assert rundir.read_best(d, which)["agent_steps"] == rundir.read_best(learned, which)["agent_steps"]
 
 
 def test_evaluate_plays_the_best_params(learned, capsys):
@@ -199,7 +201,7 @@ def test_an_exported_agent_plays_as_its_run_with_its_config_beside_it(learned, t
     assert out.read_bytes() == (learned / "best.msgpack").read_bytes()
     record = json.loads(out.with_suffix(".json").read_text())
     assert record["config"] == json.loads((learned / "config.json").read_text())["config"]
-    assert record["model"]["agent_steps"] == evaluation.read_best(learned)["agent_steps"]
+    assert record["model"]["agent_steps"] == rundir.read_best(learned)["agent_steps"]
     # The corridor is no default: only the config beside the file makes it playable, as its run plays it.
     flags = ["--episodes", "3", "--epsilon", "0.3", "--seed", "4", "--json"]
     assert evaluate_main([str(out), *flags]) == 0
@@ -211,7 +213,7 @@ def test_an_exported_agent_plays_as_its_run_with_its_config_beside_it(learned, t
     assert json.loads((tmp_path / "last.json").read_text())["model"]["agent_steps"] == 400
     assert export_main([str(learned), "--params", "clear", "--out", str(tmp_path / "clear.msgpack")]) == 0
     chosen = json.loads((tmp_path / "clear.json").read_text())["model"]
-    assert chosen["chosen_by"] == evaluation.read_best(learned, "clear") and chosen["chosen_by"]["greedy_flag"] == 1
+    assert chosen["chosen_by"] == rundir.read_best(learned, "clear") and chosen["chosen_by"]["greedy_flag"] == 1
     assert (tmp_path / "clear.msgpack").read_bytes() == (learned / "clear.msgpack").read_bytes()
 
 

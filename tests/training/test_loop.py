@@ -18,7 +18,7 @@ import runs
 from runs import ROOT
 
 from jax_mario.cli.bench import main as bench_main
-from jax_mario.cli.train import train_main
+from jax_mario.cli.train import report, train_main
 from jax_mario.config import Config
 from jax_mario.learner.networks import FEATURES
 from jax_mario.learner.updates import create_state
@@ -174,7 +174,7 @@ def test_ctrl_c_with_process_actors_checkpoints_and_resumes(tmp_path):
     assert (d / "checkpoint" / "latest").read_text() == f"step-{stopped + 20:010d}"
 
 
-def test_a_dead_worker_stops_the_run_with_a_checkpoint_that_resumes_exactly(tmp_path, capsys):
+def test_a_dead_worker_stops_the_run_with_a_checkpoint_that_resumes_exactly(tmp_path):
     config = Config(num_envs=2, actors="processes", buffer_size=300, stall_steps=8, train_every=2, target_every=50,
                     network="small",
                     total_steps=160, checkpoint_every=10**6, seed=1)
@@ -185,9 +185,10 @@ def test_a_dead_worker_stops_the_run_with_a_checkpoint_that_resumes_exactly(tmp_
         t.step()
     t.actors.procs[1].kill()
     t.actors.procs[1].join()
-    assert t.run().exit_code == 1
-    err = capsys.readouterr().err
-    assert "environment worker process 1 (exit code -9) died at agent step 80" in err and "--resume" in err
+    outcome = t.run()
+    assert (outcome.reason, outcome.steps, outcome.exit_code) == ("actor", 80, 1)
+    line = report(outcome, tmp_path / "split")  # what train.py tells the user
+    assert "environment worker process 1 (exit code -9) died at agent step 80" in line and "--resume" in line
     assert (tmp_path / "split" / "checkpoint" / "latest").read_text() == "step-0000000080"
     assert Trainer(config, tmp_path / "split", resume=True, progress_bar=False).run().exit_code == 0
     assert rows(tmp_path / "one") == rows(tmp_path / "split")

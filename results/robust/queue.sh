@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Issue 37's long runs, one at a time, in order; each resumable by rerunning this queue.
+# A job is done once its JSON is non-empty and it exited 0 (a SIGTERM'd bench writes no JSON).
+# Usage: nohup ~/runs/queue.sh >> ~/runs/queue.log 2>&1 &   (SIGTERM it: the job under way checkpoints)
+set -u
+PY=/work/main/.venv/bin/python
+child=
+trap 'echo "$(date -u +%FT%H:%M) queue: SIGTERM"; [ -n "$child" ] && kill -TERM "$child"; wait "$child"; exit 0' TERM INT
+job() {  # job NAME CODE_DIR JSON LOG COMMAND...
+  local name=$1 code=$2 json=$3 log=$4; shift 4
+  mkdir -p "$(dirname "$json")"
+  if [ -s "$json" ]; then echo "$name: done ($json)"; return 0; fi
+  echo "$(date -u +%FT%H:%M) $name: start/resume"
+  (cd "$code" && PYTHONPATH=$code exec "$PY" "$@" > "$json.part" 2>> "$log") & child=$!
+  wait "$child"; local rc=$?; child=
+  if [ $rc -eq 0 ] && [ -s "$json.part" ]; then mv "$json.part" "$json"; echo "$(date -u +%FT%H:%M) $name: done"; return 0; fi
+  echo "$(date -u +%FT%H:%M) $name: stopped rc=$rc"; exit 1
+}
+C=~/runs/code-7552ac3  # the code as issue 36 found it (a detached worktree of 7552ac3)
+job demo-1m-seed0 $C ~/runs/demo-1m/seed0.json ~/runs/demo-1m/seed0.log \
+  bin/bench.py learn --preset demo --seeds 0 --total-steps 1000000 --keep-clears --run-root ~/runs/demo-1m --no-progress --json
+echo "queue: all done"
