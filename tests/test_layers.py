@@ -123,7 +123,7 @@ def test_every_part_of_the_package_has_a_rule():
     folders = {p.parent.name for p in PACKAGE.glob("*/__init__.py")}
     assert folders | {SETTINGS} == set(ALLOWED), "a new folder needs its rule in ALLOWED (and the docstring)"
     settings = {module_name(p) for p in PACKAGE.glob("*.py")} - {"jax_mario"}
-    assert settings == {"jax_mario.config", "jax_mario.presets"}, "a module at the top is a part of its own: give it a folder"
+    assert settings == {"jax_mario.config", "jax_mario.presets"}, "a module at the top is a part: give it a folder"
 
 
 def test_the_parts_stand_in_layers():

@@ -250,7 +250,8 @@ def bench_train(n: int = 1, kind: str = "threads", train_every: int = 1, steps: 
 
         def act_and_step():
             nonlocal obs
-            _, obs, *_ = actors.step(np.asarray(ref.agent.policy(ref.agent.acting, obs, 0.02, ref.agent.act_key, actors_steps[0])))
+            agent = ref.agent
+            _, obs, *_ = actors.step(np.asarray(agent.policy(agent.acting, obs, 0.02, agent.act_key, actors_steps[0])))
             actors_steps[0] += n
 
         def learn():

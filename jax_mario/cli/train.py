@@ -94,7 +94,8 @@ def report(outcome, run_dir: Path) -> str:
         return (f"error: the loss became NaN or infinite by agent step {outcome.steps}; stopped. The last good "
                 f"checkpoint in {run_dir / 'checkpoint'} is kept.")
     if outcome.reason == "actor":
-        return f"error: {outcome.detail} at agent step {outcome.steps}; stopped with a checkpoint. Resume with: {resume}"
+        return (f"error: {outcome.detail} at agent step {outcome.steps}; stopped with a checkpoint. "
+                f"Resume with: {resume}")
     if outcome.reason == "file":
         return f"error: {outcome.detail}. Free space, then resume with: {resume}"
     if outcome.reason == "signal":

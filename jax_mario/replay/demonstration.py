@@ -9,7 +9,8 @@ priorities, so their share of the batch floats with the TD errors; a fixed share
 demonstration in every batch whatever the priorities do, and is one number to report.
 
 The batch marks the store's samples in ``Batch.demo`` (1, or ``margin_scale`` while the demonstration
-is annealed, jax_mario.training.demo_anneal): the learner's large-margin loss applies to them alone. Their importance weight is 1, the largest prioritized replay gives.
+is annealed, jax_mario.training.demo_anneal): the learner's large-margin loss applies to them alone.
+Their importance weight is 1, the largest prioritized replay gives.
 Host-side: no JAX.
 """
 

@@ -116,7 +116,8 @@ class Archive:
         if cell_width < 1:
             raise ValueError(f"invalid cell width {cell_width}: must be >= 1")
         if weights not in RESTART_WEIGHTS:
-            raise ValueError(f"unknown cell weights {weights!r}: valid choices are {', '.join(map(repr, RESTART_WEIGHTS))}")
+            valid = ", ".join(map(repr, RESTART_WEIGHTS))
+            raise ValueError(f"unknown cell weights {weights!r}: valid choices are {valid}")
         self.cell_width, self.weights, self.reach = cell_width, weights, reach
         self.cells: dict[int, Cell] = {}
         self.failures: dict[int, float] = {}

@@ -45,7 +45,8 @@ def _batch(n=8, seed=0):
     from jax_mario.replay.batch import Batch
 
     rng = np.random.default_rng(seed)
-    return Batch(obs=rng.integers(0, 256, (n, 4, 84, 84), dtype=np.uint8), action=rng.integers(0, 5, n).astype(np.int32),
+    return Batch(obs=rng.integers(0, 256, (n, 4, 84, 84), dtype=np.uint8),
+                 action=rng.integers(0, 5, n).astype(np.int32),
                  reward=rng.normal(size=n).astype(np.float32),
                  next_obs=rng.integers(0, 256, (n, 4, 84, 84), dtype=np.uint8),
                  done=np.zeros(n, np.float32), horizon=np.ones(n, np.float32))
@@ -66,7 +67,7 @@ def test_the_update_trains_on_the_shifted_batch_drawn_from_seed_and_step():
     np.testing.assert_array_equal(got.next_obs, random_shift(target, jnp.asarray(batch.next_obs), 4))
     np.testing.assert_array_equal(got.action, batch.action)
     # The update is the plain update of the shifted batch, and the next update draws new shifts.
-    by_hand, _ = update(plain.replace(shift=0), got._replace(obs=np.asarray(got.obs), next_obs=np.asarray(got.next_obs)))
+    by_hand, _ = update(plain, got._replace(obs=np.asarray(got.obs), next_obs=np.asarray(got.next_obs)))
     one, _ = update(shifted, batch)
     for a, b in zip(jax.tree.leaves(one.params), jax.tree.leaves(by_hand.params)):
         np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)

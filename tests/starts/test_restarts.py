@@ -246,7 +246,7 @@ def test_restart_draws_and_state_round_trip():
 
 CORRIDOR = ["--env", "corridor", "--restarts", "frontier", "--restart-cell", "1", "--restart-every", "1",
             "--restart-prob", "0.5", "--learning-starts", "32", "--epsilon-schedule", "linear",
-            "--epsilon-steps", "200"]
+            "--epsilon-steps", "200", "--network", "small"]  # bookkeeping: the small CNN
 
 
 @pytest.mark.parametrize("envs", ["1", "2"])
@@ -259,7 +259,8 @@ def test_resume_with_restarts_equals_one_go(tmp_path, envs):
 
 
 def test_mario_run_with_restarts_logs_its_starts_and_counts_only_from_start_wins(tmp_path):
-    config = Config(restarts="frontier", restart_prob=1.0, restart_cell=16, restart_every=4, buffer_size=300, network="small",
+    config = Config(restarts="frontier", restart_prob=1.0, restart_cell=16, restart_every=4, buffer_size=300,
+                    network="small",
                     stall_steps=8, train_every=4, total_steps=400, episodes=10**6, seed=2,
                     run_dir=str(tmp_path / "run"))
     t = Trainer(config, tmp_path / "run", progress_bar=False)

@@ -85,7 +85,8 @@ def test_two_environments_keep_their_transitions_apart(tmp_path):
 
 @pytest.mark.parametrize("loop", ["overlapped", "sequential"])
 def test_acting_params_lag_one_update_call_when_overlapped(tmp_path, loop):
-    config = Config(env="corridor", loop=loop, num_envs=2, buffer_size=200, batch_size=8, learning_starts=8, network="small",
+    config = Config(env="corridor", loop=loop, num_envs=2, buffer_size=200, batch_size=8, learning_starts=8,
+                    network="small",
                     train_every=2, checkpoint_every=10**6, seed=0)
     t = Trainer(config, tmp_path / loop, progress_bar=False)
     try:
