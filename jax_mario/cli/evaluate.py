@@ -128,8 +128,9 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     else:
         who = "random policy" if args.random else f"{params_path} at epsilon {args.epsilon}"
         where = f"{config.world}-{config.stage}" + (f" under sticky actions p={args.sticky}" if args.sticky else "")
+        lo, hi = result["win_rate_ci"]
         print(f"{who}, {where}, {args.episodes} episodes: win rate "
-              f"{100 * result['win_rate']:.0f} %, max x_pos mean {result['mean_max_x_pos']:.0f} / max "
+              f"{100 * result['win_rate']:.0f} % (95 % Wilson interval {100 * lo:.0f}-{100 * hi:.0f} %), max x_pos mean {result['mean_max_x_pos']:.0f} / max "
               f"{result['max_max_x_pos']}, mean reward {result['mean_reward']:.1f}")
         if args.record:
             print(f"recorded to {args.record}")

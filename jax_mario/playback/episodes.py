@@ -20,6 +20,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from scipy import stats
 
 from jax_mario.learner.ensemble import q_values
 from jax_mario.learner.policy import make_policy
@@ -118,13 +119,22 @@ def write_trace(path: Path, rows: list[dict], action_names: list[str]) -> None:
             w.writerow([r[c] for c in TRACE_COLUMNS] + [f"{q:.4f}" for q in r["q"]])
 
 
+def wilson_interval(wins: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval of a win rate (Wilson 1927): its bounds stay in [0, 1] and it does not
+    collapse to a point at 0 or n wins, as the normal approximation does (scipy's binomtest)."""
+    ci = stats.binomtest(int(wins), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
 def summarize(rows: list[dict]) -> dict:
-    """The figures of played episodes (rows of reward, max_x_pos, flag_get, length): the win rate,
-    the mean and max of the max x_pos, the mean reward, and the rows themselves."""
+    """The figures of played episodes (rows of reward, max_x_pos, flag_get, length): the win rate and its
+    95 % Wilson interval, the mean and max of the max x_pos, the mean reward, and the rows themselves."""
     xs = [r["max_x_pos"] for r in rows]
+    wins = sum(bool(r["flag_get"]) for r in rows)
     return {
         "episodes": len(rows),
         "win_rate": float(np.mean([r["flag_get"] for r in rows])),
+        "win_rate_ci": list(wilson_interval(wins, len(rows))),
         "mean_max_x_pos": float(np.mean(xs)),
         "max_max_x_pos": int(np.max(xs)),
         "mean_reward": float(np.mean([r["reward"] for r in rows])),

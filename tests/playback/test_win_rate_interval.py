@@ -1,0 +1,28 @@
+"""The win rate's 95 % Wilson interval beside every evaluation's rate (issue 37's protocol)."""
+
+import math
+
+import pytest
+
+from jax_mario.playback.episodes import summarize, wilson_interval
+
+
+def wilson_by_hand(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson (1927): (p + z^2/2n +- z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)."""
+    p = k / n
+    centre, half = p + z * z / (2 * n), z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return (centre - half) / (1 + z * z / n), (centre + half) / (1 + z * z / n)
+
+
+@pytest.mark.parametrize("k, n", [(19, 100), (0, 100), (100, 100), (900, 1000), (1, 3)])
+def test_the_interval_is_wilsons(k, n):
+    assert wilson_interval(k, n) == pytest.approx(wilson_by_hand(k, n), abs=1e-12)
+
+
+def test_known_values_and_the_summary_carries_it():
+    lo, hi = wilson_interval(19, 100)  # the shipped agent's 19 of 100
+    assert (round(lo, 4), round(hi, 4)) == (0.1251, 0.2778)
+    assert wilson_interval(0, 100)[0] == 0.0 and wilson_interval(0, 100)[1] == pytest.approx(0.0370, abs=1e-4)
+    rows = [{"reward": 1.0, "max_x_pos": 10, "flag_get": i < 9, "length": 5} for i in range(10)]
+    s = summarize(rows)
+    assert s["win_rate"] == 0.9 and s["win_rate_ci"] == pytest.approx(list(wilson_by_hand(9, 10)))
