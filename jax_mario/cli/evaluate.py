@@ -37,6 +37,9 @@ def evaluate_parser() -> Parser:
                         "every frame, with probability P, the previous frame's buttons repeat (Machado et al. "
                         "2018: 0.25; default 0, the paper's deterministic emulator)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the exploration (and sticky) draws (default 0)")
+    parser.add_argument("--envs", type=int, metavar="N", help="play N environments in lockstep, a thread each, every "
+                        "episode on draws of its own, so the figures do not depend on N (issue 37's protocol; "
+                        "default: one environment, the draws of the figures before it)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     parser.add_argument("--save", action="store_true", help="also keep the result in RUN_DIR/evaluate.json, "
                         "by epsilon (bin/compare.py --metric eval_win_rate|eval_max_x reads it)")
@@ -72,6 +75,9 @@ def check_evaluate_args(parser: Parser, args) -> None:
     if args.ensemble and (args.random or args.save):
         parser.error("--ensemble plays the mean of several params: drop --random and --save (evaluate.json keeps "
                      "the run's own last params)")
+    if args.envs is not None and (args.envs < 1 or args.record or args.render or args.trace):
+        parser.error(f"invalid --envs {args.envs}: must be >= 1, without --record, --render or --trace (they "
+                     "follow one environment)")
     if args.sticky and args.save:
         parser.error("--save keeps evaluations of the run's own environment (bin/compare.py scores them): drop "
                      "--save or --sticky")
@@ -111,7 +117,10 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     log = (lambda m: print(m, file=sys.stderr))
     trace = [] if args.trace else None
     try:
-        result = evaluate(env, params, args.episodes, args.epsilon, args.seed, recorder, progress=log, trace=trace)
+        if args.envs is not None:
+            result = evaluate_in_lockstep(config, params, args, log)
+        else:
+            result = evaluate(env, params, args.episodes, args.epsilon, args.seed, recorder, progress=log, trace=trace)
     finally:
         env.close()
         if recorder is not None:
@@ -130,10 +139,34 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         where = f"{config.world}-{config.stage}" + (f" under sticky actions p={args.sticky}" if args.sticky else "")
         lo, hi = result["win_rate_ci"]
         print(f"{who}, {where}, {args.episodes} episodes: win rate "
-              f"{100 * result['win_rate']:.0f} % (95 % Wilson interval {100 * lo:.0f}-{100 * hi:.0f} %), max x_pos mean {result['mean_max_x_pos']:.0f} / max "
-              f"{result['max_max_x_pos']}, mean reward {result['mean_reward']:.1f}")
+              f"{100 * result['win_rate']:.0f} % (95 % Wilson interval {100 * lo:.0f}-{100 * hi:.0f} %), "
+              f"max x_pos mean {result['mean_max_x_pos']:.0f} / max {result['max_max_x_pos']}, "
+              f"mean reward {result['mean_reward']:.1f}")
         if args.record:
             print(f"recorded to {args.record}")
         if not args.random and args.epsilon == 0 and not args.sticky and args.episodes > 1:
             print("note: at epsilon 0 the deterministic emulator replays the same episode each time")
     return 0
+
+
+LOCKSTEP_STREAM = 3  # the draws of evaluate.py --envs, apart from training's evaluations (1, 2)
+
+
+def evaluate_in_lockstep(config: Config, params, args, log) -> dict:
+    """``args.episodes`` at ``args.epsilon`` (the random policy without params) on ``args.envs`` environments
+    in lockstep (jax_mario.training.evaluation.Players): episode j draws from (seed, LOCKSTEP_STREAM, j)."""
+    import time
+
+    from jax_mario.playback.episodes import summarize
+    from jax_mario.training.evaluation import Players
+
+    players = Players(config, args.envs, sticky=args.sticky)
+    try:
+        start = time.perf_counter()
+        epsilons = [1.0 if params is None else args.epsilon] * args.episodes
+        rows = players.play(params, epsilons, (args.seed, LOCKSTEP_STREAM))
+    finally:
+        players.close()
+    log(f"{args.episodes} episodes on {args.envs} environments in {time.perf_counter() - start:.0f} s")
+    return {"policy": "random" if params is None else "params", "epsilon": None if params is None else args.epsilon,
+            **summarize(rows), "envs": args.envs}

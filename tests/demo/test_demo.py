@@ -76,9 +76,10 @@ def test_macros_follow_the_action_set():
 def test_a_short_search_is_deterministic_on_any_number_of_threads_and_replays_exactly():
     envs = [make_env(actions="paper") for _ in range(3)]
     try:
-        path, flag = search.search(envs[0], search.macros_for("paper"), max_depth=6)
-        again, _ = search.search(envs[0], search.macros_for("paper"), max_depth=6)
-        threaded, _ = search.search(envs, search.macros_for("paper"), max_depth=6)  # the beam split 3 ways
+        # A narrow beam (8 of the search's 24) keeps it short; 3 threads still split it.
+        path, flag = search.search(envs[0], search.macros_for("paper"), max_depth=6, beam=8)
+        again, _ = search.search(envs[0], search.macros_for("paper"), max_depth=6, beam=8)
+        threaded, _ = search.search(envs, search.macros_for("paper"), max_depth=6, beam=8)  # the beam split 3 ways
         xs, rewards, _ = search.replay(envs[0], path)
     finally:
         for env in envs:

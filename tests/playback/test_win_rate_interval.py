@@ -26,3 +26,34 @@ def test_known_values_and_the_summary_carries_it():
     rows = [{"reward": 1.0, "max_x_pos": 10, "flag_get": i < 9, "length": 5} for i in range(10)]
     s = summarize(rows)
     assert s["win_rate"] == 0.9 and s["win_rate_ci"] == pytest.approx(list(wilson_by_hand(9, 10)))
+
+
+# -- evaluate.py --envs: the lockstep players, both cores -------------------------------------
+
+
+def _lockstep(capsys, envs: int, *extra) -> dict:
+    import json
+    from pathlib import Path
+
+    from jax_mario.cli.evaluate import evaluate_main
+
+    model = Path(__file__).resolve().parents[2] / "models" / "ddqn-1-1.msgpack"
+    assert evaluate_main([str(model), "--episodes", "4", "--epsilon", "0.02", "--seed", "5", "--envs", str(envs),
+                          "--json", *extra]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_the_figures_do_not_depend_on_the_number_of_environments(capsys):
+    one, two = _lockstep(capsys, 1), _lockstep(capsys, 2)
+    assert one["per_episode"] == two["per_episode"] and two["envs"] == 2
+    assert one["win_rate_ci"] == pytest.approx(list(wilson_interval(sum(r["flag_get"] for r in one["per_episode"]), 4)))
+
+
+@pytest.mark.parametrize("flags", [["--random", "--envs", "0"], ["--random", "--envs", "2", "--record", "x.gif"],
+                                   ["models/ddqn-1-1.msgpack", "--envs", "2", "--trace", "t.csv"]])
+def test_bad_envs_are_refused_in_one_line(capsys, flags):
+    from jax_mario.cli.evaluate import evaluate_main
+
+    with pytest.raises(SystemExit) as e:
+        evaluate_main(flags)
+    assert e.value.code == 2 and "invalid --envs" in capsys.readouterr().err
