@@ -20,7 +20,7 @@ from jax_mario.storage import rundir
 from jax_mario.storage.files import FileError
 
 FLAGS = ["--env", "corridor", "--buffer-size", "300", "--stall-steps", "8", "--train-every", "2",
-         "--target-every", "50", "--checkpoint-every", "100", "--network", "small"]  # bookkeeping: the small CNN
+         "--target-every", "50", "--checkpoint-every", "100"]  # the paper's CNN: a trial lasts long enough to be killed
 ENV = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
 TOTAL = 300  # agent steps of every trial: three checkpoints, so a kill can fall between two
 
