@@ -3,9 +3,11 @@
 The corridor (jax_mario.envs.corridor) has the same (4, 84, 84) uint8 observations as Mario
 and an exactly known optimum (return 1); a myopic policy takes the 0.1 bait next to
 the start and a random walk scores about 0.3. The same Config, CNN, replay and loop as
-`bin/train.py --env corridor`, 1,000 agent steps, a fixed seed.
+`bin/train.py --env corridor`, 1,000 agent steps, one update per 2 of them (400 updates of
+the paper's CNN: the variants learned on each of seeds 0-5 of dqn, the hardest, where one per 4
+failed seed 3), a fixed seed.
 
-Each run here costs a minute, so paths proven equal to one of these elsewhere do not get a
+Each run here costs 10-35 s, so paths proven equal to one of these elsewhere do not get a
 run of their own: K updates in one scanned call equal K sequential ones
 (test_learner.py::test_update_many_equals_sequential_updates), and with two environments the
 sequential and overlapped loops differ only in which params act (test_loop.py). The dueling
@@ -26,7 +28,7 @@ STEPS = 1000
 
 def corridor_config(variant, run_dir) -> Config:
     return Config(env="corridor", variant=variant, total_steps=STEPS, buffer_size=5000, learning_starts=200,
-                  target_every=100, epsilon_schedule="linear", epsilon_steps=STEPS // 2, epsilon_end=0.05,
+                  target_every=50, train_every=2, epsilon_schedule="linear", epsilon_steps=STEPS // 2, epsilon_end=0.05,
                   seed=0, run_dir=str(run_dir), checkpoint_every=10**6)
 
 
