@@ -59,10 +59,10 @@ def _prioritized_seconds(buf, td, size: int = 32, calls: int = 200) -> float:
     return _time_per_call(one, calls)
 
 
-def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_000) -> dict:
-    """Updates/s at batch 32 and 256, replay sampling (uniform and prioritized, also from a frame
-    buffer of ``big`` transitions) as a share of an update, and K updates per jitted call against
-    K separate calls; each figure next to its reference."""
+def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_000, fill: int = 30_000) -> dict:
+    """Updates/s at batch 32 and 256, replay sampling (uniform and prioritized, from buffers of ``fill``
+    transitions, the paper's 30,000, and from a frame buffer of ``big``) as a share of an update, and K
+    updates per jitted call against K separate calls; each figure next to its reference."""
     import jax
 
     from jax_mario.learner.updates import create_state, update, update_many
@@ -73,9 +73,9 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_
 
     rng = np.random.default_rng(0)
     pool = rng.integers(0, 256, (64, 4, 84, 84), dtype=np.uint8)
-    buffers = {"stacks": ReplayBuffer(30_000, (4, 84, 84), 0), "frames": FrameReplayBuffer(30_000, (4, 84, 84), 0)}
+    buffers = {"stacks": ReplayBuffer(fill, (4, 84, 84), 0), "frames": FrameReplayBuffer(fill, (4, 84, 84), 0)}
     for buf in buffers.values():
-        for t in range(30_000):
+        for t in range(fill):
             if t % 200 == 0:
                 buf.begin_episode(np.stack([pool[t % 64][-1]] * 4))
             buf.record(int(rng.integers(5)), 1.0, pool[(t + 1) % 64], t % 200 == 199, False)

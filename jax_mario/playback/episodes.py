@@ -20,7 +20,6 @@ from pathlib import Path
 
 import jax
 import numpy as np
-from scipy import stats
 
 from jax_mario.learner.ensemble import q_values
 from jax_mario.learner.policy import make_policy
@@ -122,6 +121,9 @@ def write_trace(path: Path, rows: list[dict], action_names: list[str]) -> None:
 def wilson_interval(wins: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """The Wilson score interval of a win rate (Wilson 1927): its bounds stay in [0, 1] and it does not
     collapse to a point at 0 or n wins, as the normal approximation does (scipy's binomtest)."""
+    # Imported here, not at the top: scipy.stats costs ~1-2 s in every process that loads this module.
+    from scipy import stats
+
     ci = stats.binomtest(int(wins), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
     return float(ci.low), float(ci.high)
 

@@ -14,6 +14,7 @@ from jax_mario.cli.evaluate import evaluate_main
 from jax_mario.cli.train import train_main
 from jax_mario.config import Config
 from jax_mario.learner.networks import (
+    FEATURES,
     Head,
     QNetwork,
     combine_streams,
@@ -245,13 +246,14 @@ def test_evaluate_plays_a_bare_params_file_of_either_head(params_files, capsys, 
 
 # -- runs ------------------------------------------------------------------------------------
 
-CORRIDOR = ["--env", "corridor", "--dueling", "--variant", "ddqn", "--buffer-size", "400",
+# Bookkeeping (resume, the head's refusal): the small network with the dueling head.
+CORRIDOR = ["--env", "corridor", "--dueling", "--network", "small", "--variant", "ddqn", "--buffer-size", "400",
             "--learning-starts", "40", "--target-every", "25", "--epsilon-schedule", "linear",
             "--epsilon-steps", "150", "--checkpoint-every", "1000", "--seed", "2", "--no-progress"]
 
 
 def learner_of(run_dir, dueling=True):
-    template = create_state(jax.random.key(0), 2, target_every=25, dueling=dueling)
+    template = create_state(jax.random.key(0), 2, target_every=25, dueling=dueling, features=FEATURES["small"])
     return load_checkpoint(run_dir, template, ReplayBuffer(400, (4, 84, 84), 0))["learner"]
 
 
@@ -262,7 +264,7 @@ def test_a_dueling_corridor_run_resumes_exactly(tmp_path, capsys):
     assert train_main(["--resume", str(split), "--total-steps", "200", "--no-progress"]) == 0
     assert json.loads((split / "config.json").read_text())["config"]["dueling"] is True
 
-    assert head_of(load_params(one / "params.msgpack", 2, dueling=True)) == Head(2, True)
+    assert head_of(load_params(one / "params.msgpack", 2, dueling=True)) == Head(2, True, FEATURES["small"])
     assert (one / "params.msgpack").read_bytes() == (split / "params.msgpack").read_bytes()
     a, b = untimed(rows(one)), untimed(rows(split))
     assert len(a) == len(b) >= 5 and a == b

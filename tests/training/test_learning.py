@@ -3,9 +3,9 @@
 The corridor (jax_mario.envs.corridor) has the same (4, 84, 84) uint8 observations as Mario
 and an exactly known optimum (return 1); a myopic policy takes the 0.1 bait next to
 the start and a random walk scores about 0.3. The same Config, CNN, replay and loop as
-`bin/train.py --env corridor`, 1,000 agent steps, one update per 2 of them (400 updates of
-the paper's CNN: the variants learned on each of seeds 0-5 of dqn, the hardest, where one per 4
-failed seed 3), a fixed seed.
+`bin/train.py --env corridor`, 1,000 agent steps, a fixed seed, one update per 2 of them (400
+updates of the paper's CNN: dqn, the hardest variant, learned on each of seeds 0-5, where one per 4
+failed seed 3); the runs with prioritized replay one per 4 (201 updates: learned on seeds 0-2).
 
 Each run here costs 10-35 s, so paths proven equal to one of these elsewhere do not get a
 run of their own: K updates in one scanned call equal K sequential ones
@@ -92,7 +92,7 @@ def test_all_levers_together_learn_the_corridor(tmp_path):
     corridor's start, as every evaluation does."""
     config = corridor_config("ddqn", tmp_path / "all").replace(
         restarts="frontier", restart_prob=0.5, restart_cell=1, restart_every=1, priority="proportional",
-        dueling=True)
+        dueling=True, train_every=4)
     t = Trainer(config, tmp_path / "all", progress_bar=False)
     assert t.run().exit_code == 0
     assert len(t.restarts.archive) >= 2  # cells were archived, and episodes began from them
@@ -106,7 +106,7 @@ def test_the_demonstration_levers_learn_the_corridor(tmp_path):
     the goal, back a move at a time); the curriculum reaches the corridor's start."""
     config = corridor_config("ddqn", tmp_path / "demo").replace(
         demo="search", restarts="backward", restart_prob=0.5, backward_first=1, backward_stride=1,
-        backward_window=3, demo_pretrain=50, priority="proportional", dueling=True)
+        backward_window=3, demo_pretrain=50, priority="proportional", dueling=True, train_every=4)
     t = Trainer(config, tmp_path / "demo", progress_bar=False)
     assert t.run().exit_code == 0
     assert t.restarts.moves == [2, 1, 0]  # the corridor's demonstration is 4 moves: 3, then back to the start
