@@ -17,21 +17,6 @@ from pathlib import Path
 import numpy as np
 
 
-def _filled_stacks(capacity: int, pool: np.ndarray, length: int = 200):
-    """A full ReplayBuffer of ``capacity`` transitions of the ``pool``'s stacks, in episodes of ``length``."""
-    from jax_mario.replay.buffer import ReplayBuffer
-
-    buf, following = ReplayBuffer(capacity, pool.shape[1:], 0), np.roll(pool, -1, axis=0)
-    for start in range(0, capacity, len(pool)):  # in slices of the pool: no temporary of the whole
-        stop = min(start + len(pool), capacity)
-        buf.obs[start:stop], buf.next_obs[start:stop] = pool[:stop - start], following[:stop - start]
-    t = np.arange(capacity)
-    buf.action[:] = np.random.default_rng(0).integers(5, size=capacity)
-    buf.reward[:], buf.done[:], buf.horizon[:] = 1.0, t % length == length - 1, 1
-    buf.size, buf.index = capacity, 0
-    return buf
-
-
 def _record(buf, steps: int, length: int = 200) -> None:
     """``steps`` agent steps through ``record``, as the training loop adds them, of random frames
     that the buffer does not hold yet (chunks equal to stored ones would not be written again)."""
@@ -66,7 +51,7 @@ def bench_checkpoint(buffer_size: int = 1_000_000, replay: str = "frames", new_s
     import jax
     from flax import serialization
 
-    from jax_mario.bench.throughput import filled_frames
+    from jax_mario.bench.throughput import filled_frames, filled_stacks
     from jax_mario.learner.updates import create_state
     from jax_mario.replay.buffer import transition_bytes
     from jax_mario.replay.frames import frame_transition_bytes
@@ -75,7 +60,7 @@ def bench_checkpoint(buffer_size: int = 1_000_000, replay: str = "frames", new_s
     shape = (4, 84, 84)
     pool = np.random.default_rng(0).integers(0, 256, (64, *shape), dtype=np.uint8)
     progress(f"  filling a {replay} buffer of {buffer_size:,} transitions ...")
-    buf = (filled_frames if replay == "frames" else _filled_stacks)(buffer_size, pool)
+    buf = (filled_frames if replay == "frames" else filled_stacks)(buffer_size, pool)
     learner = create_state(jax.random.key(0), 5, "ddqn")  # params, target params, Adam's moments
     learner_bytes = len(serialization.to_bytes(learner))
     per_step = frame_transition_bytes(shape) if replay == "frames" else transition_bytes(shape)

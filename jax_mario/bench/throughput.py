@@ -22,6 +22,21 @@ def _time_per_call(fn, calls: int) -> float:
     return best
 
 
+def filled_stacks(capacity: int, pool: np.ndarray, length: int = 200):
+    """A full ReplayBuffer of ``capacity`` transitions of the ``pool``'s stacks, in episodes of ``length``."""
+    from jax_mario.replay.buffer import ReplayBuffer
+
+    buf, following = ReplayBuffer(capacity, pool.shape[1:], 0), np.roll(pool, -1, axis=0)
+    for start in range(0, capacity, len(pool)):  # in slices of the pool: no temporary of the whole
+        stop = min(start + len(pool), capacity)
+        buf.obs[start:stop], buf.next_obs[start:stop] = pool[:stop - start], following[:stop - start]
+    t = np.arange(capacity)
+    buf.action[:] = np.random.default_rng(0).integers(5, size=capacity)
+    buf.reward[:], buf.done[:], buf.horizon[:] = 1.0, t % length == length - 1, 1
+    buf.size, buf.index = capacity, 0
+    return buf
+
+
 def filled_frames(capacity: int, pool: np.ndarray, length: int = 200):
     """A full FrameReplayBuffer of ``capacity`` transitions in episodes of ``length`` steps, its arrays
     written as ``record`` would write them but vectorised (a million records take a minute)."""
@@ -59,26 +74,19 @@ def _prioritized_seconds(buf, td, size: int = 32, calls: int = 200) -> float:
     return _time_per_call(one, calls)
 
 
-def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_000, fill: int = 30_000) -> dict:
-    """Updates/s at batch 32 and 256, replay sampling (uniform and prioritized, from buffers of ``fill``
-    transitions, the paper's 30,000, and from a frame buffer of ``big``) as a share of an update, and K
-    updates per jitted call against K separate calls; each figure next to its reference."""
+def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_000) -> dict:
+    """Updates/s at batch 32 and 256, replay sampling (uniform and prioritized, also from a frame
+    buffer of ``big`` transitions) as a share of an update, and K updates per jitted call against
+    K separate calls; each figure next to its reference."""
     import jax
 
     from jax_mario.learner.updates import create_state, update, update_many
     from jax_mario.replay.batch import stack
-    from jax_mario.replay.buffer import ReplayBuffer
-    from jax_mario.replay.frames import FrameReplayBuffer
     from jax_mario.replay.prioritized import PrioritizedReplay
 
     rng = np.random.default_rng(0)
     pool = rng.integers(0, 256, (64, 4, 84, 84), dtype=np.uint8)
-    buffers = {"stacks": ReplayBuffer(fill, (4, 84, 84), 0), "frames": FrameReplayBuffer(fill, (4, 84, 84), 0)}
-    for buf in buffers.values():
-        for t in range(fill):
-            if t % 200 == 0:
-                buf.begin_episode(np.stack([pool[t % 64][-1]] * 4))
-            buf.record(int(rng.integers(5)), 1.0, pool[(t + 1) % 64], t % 200 == 199, False)
+    buffers = {"stacks": filled_stacks(30_000, pool), "frames": filled_frames(30_000, pool)}  # the paper's 30,000
     state = create_state(jax.random.key(0), 5, "ddqn")
     result = {"benchmark": "learner", "device": str(jax.devices()[0]), "calls": calls, "k": k}
 
