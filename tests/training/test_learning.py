@@ -24,6 +24,8 @@ from jax_mario.training.build import make_environment
 from jax_mario.training.trainer import Trainer
 
 STEPS = 1000
+# Prioritized replay (Schaul et al. 2016) with one update per 4 agent steps: 201 updates, and it learns.
+PRIORITIZED = {"priority": "proportional", "train_every": 4}
 
 
 def corridor_config(variant, run_dir) -> Config:
@@ -69,8 +71,7 @@ def test_each_variant_learns_the_corridor(variant, tmp_path, random_return):
 def test_prioritized_replay_learns_the_corridor(tmp_path, replay):
     """--priority proportional (Schaul et al. 2016), either layout; one update per 4 agent steps
     (201 updates) keeps the test short, and still learns."""
-    config = corridor_config("ddqn", tmp_path / replay).replace(priority="proportional", replay=replay,
-                                                                train_every=4)
+    config = corridor_config("ddqn", tmp_path / replay).replace(replay=replay, **PRIORITIZED)
     assert Trainer(config, tmp_path / replay, progress_bar=False).run().exit_code == 0
     params = load_params(tmp_path / replay / "params.msgpack", num_actions=2)
     assert evaluate(make_environment(config), params, episodes=1, epsilon=0.0)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
@@ -91,8 +92,8 @@ def test_all_levers_together_learn_the_corridor(tmp_path):
     save point every step), prioritized replay and the dueling head. Evaluation starts at the
     corridor's start, as every evaluation does."""
     config = corridor_config("ddqn", tmp_path / "all").replace(
-        restarts="frontier", restart_prob=0.5, restart_cell=1, restart_every=1, priority="proportional",
-        dueling=True, train_every=4)
+        restarts="frontier", restart_prob=0.5, restart_cell=1, restart_every=1, dueling=True,
+        **PRIORITIZED)
     t = Trainer(config, tmp_path / "all", progress_bar=False)
     assert t.run().exit_code == 0
     assert len(t.restarts.archive) >= 2  # cells were archived, and episodes began from them
@@ -106,7 +107,7 @@ def test_the_demonstration_levers_learn_the_corridor(tmp_path):
     the goal, back a move at a time); the curriculum reaches the corridor's start."""
     config = corridor_config("ddqn", tmp_path / "demo").replace(
         demo="search", restarts="backward", restart_prob=0.5, backward_first=1, backward_stride=1,
-        backward_window=3, demo_pretrain=50, priority="proportional", dueling=True, train_every=4)
+        backward_window=3, demo_pretrain=50, dueling=True, **PRIORITIZED)
     t = Trainer(config, tmp_path / "demo", progress_bar=False)
     assert t.run().exit_code == 0
     assert t.restarts.moves == [2, 1, 0]  # the corridor's demonstration is 4 moves: 3, then back to the start
