@@ -16,12 +16,10 @@ job() {  # job NAME CODE_DIR JSON LOG COMMAND...
   if [ $rc -eq 0 ] && [ -s "$json.part" ]; then mv "$json.part" "$json"; echo "$(date -u +%FT%H:%M) $name: done"; return 0; fi
   echo "$(date -u +%FT%H:%M) $name: stopped rc=$rc"; exit 1
 }
-C=~/runs/code-7552ac3  # the code as issue 36 found it (a detached worktree of 7552ac3)
-job demo-1m-seed0 $C ~/runs/demo-1m/seed0.json ~/runs/demo-1m/seed0.log \
-  bin/bench.py learn --preset demo --seeds 0 --total-steps 1000000 --keep-clears --run-root ~/runs/demo-1m --no-progress --json
-C2=~/runs/code-6034bf2  # issue 36's house with issue 37's levers (a detached worktree of 6034bf2)
+# 2026-12-21 12:2x: a new VM (~/runs gone): demo-1m-seed0 is lost at 768,202 (its logs in demo-1m-seed0/).
+C2=~/runs/code-eb3b2a2  # a detached worktree of eb3b2a2 (issue 36's house with issue 37's levers)
 # Go-Explore's robustification recipe on the demo preset: sticky actions in training (Machado et al. 2018)
-# and perturbed demonstration starts; 500k first, the same budget as the demo run's 500k evaluations.
+# and perturbed demonstration starts; compared with demo-1m-seed0's evaluations at the same agent steps.
 job robust-a-500k-seed0 $C2 ~/runs/robust-a/seed0-500k.json ~/runs/robust-a/seed0.log \
   bin/bench.py learn --preset demo --seeds 0 --total-steps 500000 --train-sticky 0.25 --backward-noise 8 \
   --keep-clears --run-root ~/runs/robust-a --no-progress --json

@@ -46,11 +46,15 @@ def sweep_cmd(exp_dir, *flags) -> list[str]:
     return [sys.executable, str(ROOT / "bin" / "sweep.py"), str(exp_dir), *FLAGS, "--report-every", "1", *flags]
 
 
-def wait_for(predicate, timeout=240.0, what="the condition"):
+def wait_for(predicate, timeout=1200.0, what="the condition", proc=None):
+    """Poll ``predicate``; fail at once if ``proc`` (the sweep's driver) has exited. The timeout
+    is a hang guard, not a speed bound: beside a training run on 2 cores, 240 s was once too short."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if predicate():
             return
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the sweep exited (rc {proc.returncode}) before {what}: {proc.stderr.read()[-2000:]}")
         time.sleep(0.05)
     raise AssertionError(f"timed out waiting for {what}")
 
@@ -97,16 +101,16 @@ def test_a_grid_killed_and_run_again_gives_the_runs_train_py_gives(tmp_path, ref
         return "done" in states.values() and any(
             s == "running" and checkpointed(exp / n) for n, s in states.items())
 
-    wait_for(one_done_one_under_way, what="one trial done, one under way")
+    wait_for(one_done_one_under_way, what="one trial done, one under way", proc=proc)
     done = [n for n in names if grid.read_trial(exp / n).get("state") == "done"]
     under_way = [n for n in names if grid.read_trial(exp / n).get("state") == "running" and checkpointed(exp / n)]
     pids = [grid.read_trial(exp / n)["pid"] for n in under_way]
     proc.kill()
     proc.communicate()
-    wait_for(lambda: all(gone(pid) for pid in pids), timeout=60, what="the workers to die with the driver's Ray")
+    wait_for(lambda: all(gone(pid) for pid in pids), timeout=300, what="the workers to die with the driver's Ray")
     assert under_way and all(grid.status(t) == "continue" for t in trials_named(exp, under_way))
     mtimes = {n: (exp / n / "params.msgpack").stat().st_mtime_ns for n in done}
-    out = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=600)
+    out = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=1800)
     assert out.returncode == 0, out.stderr
     assert "grid: 4 trials: 4 done" in out.stderr
     record = json.loads((exp / "sweep.json").read_text())
@@ -125,10 +129,11 @@ def test_a_killed_worker_is_retried_from_its_checkpoint(tmp_path, reference):
     run = exp / "ddqn-seed0"
     proc = subprocess.Popen(sweep_cmd(exp, "--seeds", "0", "--total-steps", str(total)),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    wait_for(lambda: checkpointed(run) and grid.read_trial(run).get("state") == "running", what="a checkpoint")
+    wait_for(lambda: checkpointed(run) and grid.read_trial(run).get("state") == "running", what="a checkpoint",
+             proc=proc)
     pid = grid.read_trial(run)["pid"]
     os.kill(pid, signal.SIGKILL)
-    _, err = proc.communicate(timeout=600)
+    _, err = proc.communicate(timeout=1800)
     assert proc.returncode == 0, err
     trial = grid.read_trial(run)
     assert trial["attempt"] == 2 and trial["pid"] != pid and trial["state"] == "done"
