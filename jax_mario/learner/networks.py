@@ -91,14 +91,7 @@ def init_params(key: jax.Array, num_actions: int, obs_shape: tuple[int, ...] = O
     1,686,693 numbers for five actions; 3,293,350 with the dueling head (Wang et al. 2016);
     14,873 for the small network's plain head.
     """
-    return _jitted_init(q_network(num_actions, dueling, features))(key, jnp.zeros((1, *obs_shape), jnp.uint8))
-
-
-@functools.cache
-def _jitted_init(network: QNetwork):
-    # One compiled init instead of ~40 eagerly dispatched ops, each compiled on its own in every new
-    # process (train.py, actors, sweep trials); the params are bit-identical to eager init's.
-    return jax.jit(network.init)
+    return q_network(num_actions, dueling, features).init(key, jnp.zeros((1, *obs_shape), jnp.uint8))
 
 
 class Head(NamedTuple):
