@@ -8,7 +8,7 @@ from jax_mario.cli.train import train_main
 ROOT = Path(__file__).resolve().parents[1]
 # Small and quick: a 300-transition buffer, episodes cut after 8 steps without progress, and the small
 # Q-network (a few filters): these runs check bookkeeping (resume, logs, refusals), not learning, which
-# tests/training/test_learning.py checks with the paper's CNN.
+# tests/training/test_learning.py checks (with the small network, and once with the paper's CNN).
 SMALL = ["--buffer-size", "300", "--stall-steps", "8", "--train-every", "2", "--target-every", "50",
          "--network", "small", "--no-progress", "--seed", "1"]
 TIMING_COLUMNS = {"wall_seconds", "steps_per_s"}

@@ -69,7 +69,7 @@ class QNetwork(nn.Module):
         return combine_streams(value, advantage)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _cached_network(num_actions: int, dueling: bool, features: tuple) -> QNetwork:
     return QNetwork(num_actions, dueling, features)
 
@@ -91,7 +91,15 @@ def init_params(key: jax.Array, num_actions: int, obs_shape: tuple[int, ...] = O
     1,686,693 numbers for five actions; 3,293,350 with the dueling head (Wang et al. 2016);
     14,873 for the small network's plain head.
     """
-    return q_network(num_actions, dueling, features).init(key, jnp.zeros((1, *obs_shape), jnp.uint8))
+    return _jitted_init(q_network(num_actions, dueling, features))(key, jnp.zeros((1, *obs_shape), jnp.uint8))
+
+
+@functools.cache
+def _jitted_init(network: QNetwork):
+    # One compiled init instead of ~40 eagerly dispatched ops, each compiled on its own in every new
+    # process (train.py, actors, sweep trials); the params are bit-identical to eager init's, their
+    # dicts key-sorted (as every jitted pytree comes back), so files list bias before kernel.
+    return jax.jit(network.init)
 
 
 class Head(NamedTuple):

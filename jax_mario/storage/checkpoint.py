@@ -85,7 +85,7 @@ def check_like(path: Path, template, restored, what: str) -> None:
         raise FileError(f"{path}: {mismatch}")
     if missing or extra:
         raise FileError(f"{path}: not {what} (missing {missing[:3]}, unexpected {extra[:3]})")
-    for key, value in want.items():
+    for key, value in sorted(want.items()):  # the first mismatch in key order, whatever the dicts' order
         shape, dtype = np.shape(value), getattr(value, "dtype", None)
         if np.shape(got[key]) != shape:
             raise FileError(

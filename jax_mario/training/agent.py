@@ -37,12 +37,22 @@ def make_learner(config: Config, key, num_actions: int):
                         features=FEATURES[config.network], shift=config.augment_shift, shift_seed=config.seed)
 
 
+def agent_keys(config: Config):
+    """The keys an Agent of ``config`` draws its initial params and its actions from (its seed)."""
+    return jax.random.split(jax.random.key(config.seed))
+
+
+def initial_params(config: Config, num_actions: int):
+    """The params an Agent of ``config`` starts from, before any update."""
+    return make_learner(config, agent_keys(config)[0], num_actions).params
+
+
 class Agent:
     """Acting and learning for a config; ``replay`` is the memory it learns from (built by the caller)."""
 
     def __init__(self, config: Config, num_actions: int, replay):
         self.config, self.replay = config, replay
-        init_key, act_key = jax.random.split(jax.random.key(config.seed))
+        init_key, act_key = agent_keys(config)
         self.learner = make_learner(config, init_key, num_actions)
         self.act_device = acting_device(config.loop)
         self.act_key = jax.device_put(act_key, self.act_device)

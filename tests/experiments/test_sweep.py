@@ -87,58 +87,44 @@ def same_run(a: Path, b: Path) -> bool:
         untimed(rows(a)) == untimed(rows(b))
 
 
-def test_a_grid_killed_and_run_again_gives_the_runs_train_py_gives(tmp_path, reference):
-    """2 variants x 2 seeds; the driver is killed with one trial done and one under way; the
-    same command again finishes the grid without rerunning the finished trial, and every run
-    is bit-identical to a bin/train.py run of its settings."""
+def test_a_killed_worker_is_retried_and_a_killed_grid_is_finished_by_the_same_command(tmp_path, reference):
+    """2 variants, one trial at a time (`--max-concurrent 1`). The first trial's worker is killed
+    after a checkpoint: Ray retries it from there. The driver is killed once that trial is done
+    and the second is under way: the same command again finishes the grid without rerunning the
+    finished trial. Both runs are bit-identical to bin/train.py runs of their settings."""
     exp = tmp_path / "exp"
-    cmd = sweep_cmd(exp, "--variants", "dqn", "ddqn", "--seeds", "0,1", "--total-steps", str(TOTAL))
-    names = [f"{v}-seed{s}" for v in ("dqn", "ddqn") for s in (0, 1)]
+    cmd = sweep_cmd(exp, "--variants", "dqn", "ddqn", "--seeds", "0", "--max-concurrent", "1",
+                    "--total-steps", str(TOTAL))
+    first, second = exp / "dqn-seed0", exp / "ddqn-seed0"
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
 
-    def one_done_one_under_way():
-        states = {n: grid.read_trial(exp / n).get("state") for n in names}
-        return "done" in states.values() and any(
-            s == "running" and checkpointed(exp / n) for n, s in states.items())
+    def under_way(run):
+        return grid.read_trial(run).get("state") == "running" and checkpointed(run)
 
-    wait_for(one_done_one_under_way, what="one trial done, one under way", proc=proc)
-    done = [n for n in names if grid.read_trial(exp / n).get("state") == "done"]
-    under_way = [n for n in names if grid.read_trial(exp / n).get("state") == "running" and checkpointed(exp / n)]
-    pids = [grid.read_trial(exp / n)["pid"] for n in under_way]
+    wait_for(lambda: under_way(first), what="the first trial's checkpoint", proc=proc)
+    killed = grid.read_trial(first)["pid"]
+    os.kill(killed, signal.SIGKILL)
+    wait_for(lambda: grid.read_trial(first).get("state") == "done" and under_way(second),
+             what="the first trial done, the second under way", proc=proc)
+    worker = grid.read_trial(second)["pid"]
     proc.kill()
     proc.communicate()
-    wait_for(lambda: all(gone(pid) for pid in pids), timeout=300, what="the workers to die with the driver's Ray")
-    assert under_way and all(grid.status(t) == "continue" for t in trials_named(exp, under_way))
-    mtimes = {n: (exp / n / "params.msgpack").stat().st_mtime_ns for n in done}
+    wait_for(lambda: gone(worker), timeout=300, what="the worker to die with the driver's Ray")
+    retried = grid.read_trial(first)
+    assert retried["attempt"] == 2 and retried["pid"] != killed
+    assert "continue" in (first / "train.log").read_text().splitlines()[-2]  # the retry resumed
+    assert grid.status(trials_named(exp, [second.name])[0]) == "continue"
+    mtime = (first / "params.msgpack").stat().st_mtime_ns
+
     out = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=1800)
     assert out.returncode == 0, out.stderr
-    assert "grid: 4 trials: 4 done" in out.stderr
+    assert "grid: 2 trials: 2 done" in out.stderr
     record = json.loads((exp / "sweep.json").read_text())
-    assert record["variants"] == ["dqn", "ddqn"] and record["seeds"] == [0, 1]
-    for n in done:  # not rerun
-        assert (exp / n / "params.msgpack").stat().st_mtime_ns == mtimes[n] and grid.read_trial(exp / n)["attempt"] == 1
-    for n in under_way:
-        assert grid.read_trial(exp / n)["attempt"] == 2
-    for n in names:
-        variant, seed = n.rsplit("-seed", 1)
-        assert same_run(exp / n, reference(variant, int(seed), TOTAL)), n
-
-
-def test_a_killed_worker_is_retried_from_its_checkpoint(tmp_path, reference):
-    exp, total = tmp_path / "exp", TOTAL
-    run = exp / "ddqn-seed0"
-    proc = subprocess.Popen(sweep_cmd(exp, "--seeds", "0", "--total-steps", str(total)),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    wait_for(lambda: checkpointed(run) and grid.read_trial(run).get("state") == "running", what="a checkpoint",
-             proc=proc)
-    pid = grid.read_trial(run)["pid"]
-    os.kill(pid, signal.SIGKILL)
-    _, err = proc.communicate(timeout=1800)
-    assert proc.returncode == 0, err
-    trial = grid.read_trial(run)
-    assert trial["attempt"] == 2 and trial["pid"] != pid and trial["state"] == "done"
-    assert "continue" in (run / "train.log").read_text().splitlines()[-2]  # the retry resumed
-    assert same_run(run, reference("ddqn", 0, total))
+    assert record["variants"] == ["dqn", "ddqn"] and record["seeds"] == [0]
+    # the finished trial is not rerun; the one under way continued from its checkpoint
+    assert (first / "params.msgpack").stat().st_mtime_ns == mtime and grid.read_trial(first)["attempt"] == 2
+    assert grid.read_trial(second)["attempt"] == 2
+    assert same_run(first, reference("dqn", 0, TOTAL)) and same_run(second, reference("ddqn", 0, TOTAL))
 
 
 # -- the grid's bookkeeping and bad input -------------------------------------------------------------

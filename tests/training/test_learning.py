@@ -2,16 +2,20 @@
 
 The corridor (jax_mario.envs.corridor) has the same (4, 84, 84) uint8 observations as Mario
 and an exactly known optimum (return 1); a myopic policy takes the 0.1 bait next to
-the start and a random walk scores about 0.3. The same Config, CNN, replay and loop as
-`bin/train.py --env corridor`, 1,000 agent steps, a fixed seed, one update per 2 of them (400
-updates of the paper's CNN: dqn, the hardest variant, learned on each of seeds 0-5, where one per 4
-failed seed 3); the runs with prioritized replay one per 4 (201 updates: learned on seeds 0-2).
+the start and a random walk scores about 0.3. The same Config, replay and loop as
+`bin/train.py --env corridor`, 1,000 agent steps, one update per 2 of them (400 updates; the
+runs with prioritized replay one per 4, 201 updates).
 
-Each run here costs 10-35 s, so paths proven equal to one of these elsewhere do not get a
-run of their own: K updates in one scanned call equal K sequential ones
-(test_learner.py::test_update_many_equals_sequential_updates), and with two environments the
-sequential and overlapped loops differ only in which params act (test_loop.py). The dueling
-head learns here with every other lever on.
+Every test first checks that the untrained greedy policy takes the bait, so that only learning
+can pass it: at seed 0 the untrained network already walks right (both sizes), and a test there
+could not fail. Seed 2 with the small network (`--network small`): every run here learned on
+seeds 2 and 5, and the plain variants and prioritized replay on each of seeds 0-5, ~7 s a run;
+the paper's CNN learns it too, seed 1 (ddqn and dqn learned on seeds 1 and 3), ~35 s.
+
+Paths proven equal to one of these elsewhere do not get a run of their own: K updates in one
+scanned call equal K sequential ones (test_learner.py::test_update_many_equals_sequential_updates),
+and with two environments the sequential and overlapped loops differ only in which params act
+(test_loop.py). The dueling head learns here with every other lever on.
 """
 
 import pytest
@@ -20,6 +24,7 @@ from jax_mario.config import Config
 from jax_mario.envs.corridor import ACTIONS, BAIT, OPTIMAL_RETURN
 from jax_mario.playback.episodes import evaluate
 from jax_mario.storage.checkpoint import load_params
+from jax_mario.training.agent import initial_params
 from jax_mario.training.build import make_environment
 from jax_mario.training.trainer import Trainer
 
@@ -31,7 +36,23 @@ PRIORITIZED = {"priority": "proportional", "train_every": 4}
 def corridor_config(variant, run_dir) -> Config:
     return Config(env="corridor", variant=variant, total_steps=STEPS, buffer_size=5000, learning_starts=200,
                   target_every=50, train_every=2, epsilon_schedule="linear", epsilon_steps=STEPS // 2, epsilon_end=0.05,
-                  seed=0, run_dir=str(run_dir), checkpoint_every=10**6)
+                  seed=2, network="small", run_dir=str(run_dir), checkpoint_every=10**6)
+
+
+def greedy_return(config: Config, params) -> float:
+    """The corridor is deterministic: one greedy episode is the greedy return."""
+    return evaluate(make_environment(config), params, episodes=1, epsilon=0.0)["mean_reward"]
+
+
+def learns(config: Config, run_dir):
+    """Train ``config`` into ``run_dir`` and assert that the greedy policy went from the bait
+    (untrained) to at least 0.9 of the optimum; the Trainer, for further checks."""
+    assert greedy_return(config, initial_params(config, num_actions=2)) == BAIT  # only learning can pass
+    t = Trainer(config, run_dir, progress_bar=False)
+    assert t.run().exit_code == 0
+    params = load_params(run_dir / "params.msgpack", num_actions=2, dueling=config.dueling)
+    assert greedy_return(config, params) >= 0.9 * OPTIMAL_RETURN
+    return t
 
 
 @pytest.fixture(scope="module")
@@ -58,58 +79,45 @@ def test_the_corridor_defeats_random_and_myopic_play(random_return):
 
 
 @pytest.mark.parametrize("variant", ["dqn", "dqn-target", "ddqn"])
-def test_each_variant_learns_the_corridor(variant, tmp_path, random_return):
-    config = corridor_config(variant, tmp_path / variant)
-    assert Trainer(config, tmp_path / variant, progress_bar=False).run().exit_code == 0
-    params = load_params(tmp_path / variant / "params.msgpack", num_actions=2)
-    # The corridor is deterministic: one greedy episode is the greedy return.
-    greedy = evaluate(make_environment(config), params, episodes=1, epsilon=0.0)["mean_reward"]
-    assert greedy >= 0.9 * OPTIMAL_RETURN, (greedy, random_return)
+def test_each_variant_learns_the_corridor(variant, tmp_path):
+    learns(corridor_config(variant, tmp_path), tmp_path)
+
+
+def test_the_papers_cnn_learns_the_corridor(tmp_path):
+    """The Nature CNN (Mnih et al. 2015) the paper trains, with double Q-learning (its seed 0
+    untrained walks right, so seed 1)."""
+    learns(corridor_config("ddqn", tmp_path).replace(network="nature", seed=1), tmp_path)
 
 
 @pytest.mark.parametrize("replay", ["stacks", "frames"])
 def test_prioritized_replay_learns_the_corridor(tmp_path, replay):
     """--priority proportional (Schaul et al. 2016), either layout; one update per 4 agent steps
     (201 updates) keeps the test short, and still learns."""
-    config = corridor_config("ddqn", tmp_path / replay).replace(replay=replay, **PRIORITIZED)
-    assert Trainer(config, tmp_path / replay, progress_bar=False).run().exit_code == 0
-    params = load_params(tmp_path / replay / "params.msgpack", num_actions=2)
-    assert evaluate(make_environment(config), params, episodes=1, epsilon=0.0)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
+    learns(corridor_config("ddqn", tmp_path).replace(replay=replay, **PRIORITIZED), tmp_path)
 
 
 def test_two_environments_learn_with_the_overlapped_loop(tmp_path):
     """The same 1,000 agent steps from two environments (500 each), acting while the update runs,
     learn the corridor too."""
-    loop = "overlapped"
-    config = corridor_config("ddqn", tmp_path / loop).replace(num_envs=2, loop=loop)
-    assert Trainer(config, tmp_path / loop, progress_bar=False).run().exit_code == 0
-    params = load_params(tmp_path / loop / "params.msgpack", num_actions=2)
-    assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
+    learns(corridor_config("ddqn", tmp_path).replace(num_envs=2, loop="overlapped"), tmp_path)
 
 
 def test_all_levers_together_learn_the_corridor(tmp_path):
     """The flag preset's levers at once: frontier restarts (here cells of one corridor cell, a
     save point every step), prioritized replay and the dueling head. Evaluation starts at the
     corridor's start, as every evaluation does."""
-    config = corridor_config("ddqn", tmp_path / "all").replace(
-        restarts="frontier", restart_prob=0.5, restart_cell=1, restart_every=1, dueling=True,
-        **PRIORITIZED)
-    t = Trainer(config, tmp_path / "all", progress_bar=False)
-    assert t.run().exit_code == 0
+    config = corridor_config("ddqn", tmp_path).replace(
+        restarts="frontier", restart_prob=0.5, restart_cell=1, restart_every=1, dueling=True, **PRIORITIZED)
+    t = learns(config, tmp_path)
     assert len(t.restarts.archive) >= 2  # cells were archived, and episodes began from them
-    params = load_params(tmp_path / "all" / "params.msgpack", num_actions=2, dueling=True)
-    assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN
 
 
 def test_the_demonstration_levers_learn_the_corridor(tmp_path):
     """The demo preset's levers on the corridor: its shortest path as the demonstration, in a quarter
     of every batch, the margin loss, pre-training and the backward curriculum (from one move before
     the goal, back a move at a time); the curriculum reaches the corridor's start."""
-    config = corridor_config("ddqn", tmp_path / "demo").replace(
+    config = corridor_config("ddqn", tmp_path).replace(
         demo="search", restarts="backward", restart_prob=0.5, backward_first=1, backward_stride=1,
         backward_window=3, demo_pretrain=50, dueling=True, **PRIORITIZED)
-    t = Trainer(config, tmp_path / "demo", progress_bar=False)
-    assert t.run().exit_code == 0
+    t = learns(config, tmp_path)
     assert t.restarts.moves == [2, 1, 0]  # the corridor's demonstration is 4 moves: 3, then back to the start
-    params = load_params(tmp_path / "demo" / "params.msgpack", num_actions=2, dueling=True)
-    assert evaluate(make_environment(config), params, episodes=1)["mean_reward"] >= 0.9 * OPTIMAL_RETURN

@@ -131,7 +131,7 @@ def snapshot(d):
 @pytest.mark.parametrize("damage, message", [
     ("truncate", "learner.msgpack: not a msgpack file, or truncated"),
     ("garbage", "learner.msgpack: not a msgpack file, or truncated"),
-    ("actions", r"Dense_1/kernel has shape \(32, 5\), but .* needs \(32, 7\) \(another action count"),  # small CNN
+    ("actions", r"Dense_1/bias has shape \(5,\), but .* needs \(7,\) \(another action count"),  # small CNN
     ("latest", "no checkpoint found"),
     ("replay", r"checkpoint/chunks/replay_obs-000000-[0-9a-f]{32}\.npy: truncated or damaged: 1000 bytes"),
 ])
