@@ -91,15 +91,9 @@ def init_params(key: jax.Array, num_actions: int, obs_shape: tuple[int, ...] = O
     1,686,693 numbers for five actions; 3,293,350 with the dueling head (Wang et al. 2016);
     14,873 for the small network's plain head.
     """
-    return _jitted_init(q_network(num_actions, dueling, features))(key, jnp.zeros((1, *obs_shape), jnp.uint8))
-
-
-@functools.cache
-def _jitted_init(network: QNetwork):
-    # One compiled init instead of ~40 eagerly dispatched ops, each compiled on its own in every new
-    # process (train.py, actors, sweep trials); the params are bit-identical to eager init's, their
-    # dicts key-sorted (as every jitted pytree comes back), so files list bias before kernel.
-    return jax.jit(network.init)
+    # Eager on purpose: its ops compile once per kernel shape and every network shares them; jitted,
+    # each network (head, action count, size) compiled its own init, 6-8 s each (the suite: +150 s).
+    return q_network(num_actions, dueling, features).init(key, jnp.zeros((1, *obs_shape), jnp.uint8))
 
 
 class Head(NamedTuple):
