@@ -14,6 +14,13 @@ SMALL = ["--buffer-size", "300", "--stall-steps", "8", "--train-every", "2", "--
 TIMING_COLUMNS = {"wall_seconds", "steps_per_s"}
 
 
+def corridor(seed: int, *flags: str) -> list[str]:
+    """train.py flags of a corridor run with the small Q-network: it still learns to walk right
+    within a few hundred agent steps (at seed 1 its first greedy clear comes at 350), in seconds."""
+    return ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",
+            "--learning-starts", "32", "--network", "small", "--no-progress", "--seed", str(seed), *flags]
+
+
 def train(run_dir, *flags, small=SMALL) -> int:
     return train_main([*small, "--run-dir", str(run_dir), *flags])
 

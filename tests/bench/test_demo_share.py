@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import rlax
+from runs import corridor
 
 from jax_mario.bench.demo_share import bonus_share, measure
 from jax_mario.cli.bench import main as bench_main
@@ -21,8 +22,7 @@ from jax_mario.training.build import (
     make_replay,
 )
 
-CORRIDOR = ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",
-            "--learning-starts", "32", "--no-progress", "--seed", "3", "--variant", "ddqn"]
+CORRIDOR = corridor(3, "--variant", "ddqn")
 
 
 def test_bonus_share_by_hand():

@@ -3,12 +3,11 @@
 import csv
 
 import pytest
-from runs import untimed
+from runs import corridor, untimed
 
 from jax_mario.cli.train import train_main
 
-CORRIDOR = ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",
-            "--learning-starts", "32", "--no-progress", "--seed", "2"]
+CORRIDOR = corridor(2)
 DEMO = ["--demo", "search", "--restarts", "backward", "--restart-prob", "0.6", "--backward-first", "1",
         "--backward-stride", "1", "--backward-window", "2", "--demo-pretrain", "10", "--priority", "proportional",
         "--priority-beta-steps", "1000", "--eval-every", "40"]  # beta on a clock of its own: the budgets differ

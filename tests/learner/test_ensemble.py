@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from runs import corridor
 
 from jax_mario.cli.evaluate import evaluate_main
 from jax_mario.cli.export import export_main
@@ -28,8 +29,7 @@ from jax_mario.storage.shipped import load_policy
 from jax_mario.training.evaluation import SNAPSHOTS, snapshot_name
 
 MODEL = Path(__file__).resolve().parents[2] / "models" / "ddqn-1-1.msgpack"
-CORRIDOR = ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",
-            "--learning-starts", "32", "--no-progress", "--seed", "1"]
+CORRIDOR = corridor(1)
 
 
 def frames(n: int, seed: int = 0) -> jax.Array:

@@ -12,7 +12,7 @@ import jax
 import numpy as np
 import pytest
 from flax import serialization
-from runs import ROOT, rows, untimed
+from runs import ROOT, corridor, rows, untimed
 
 from jax_mario.cli.evaluate import evaluate_main
 from jax_mario.cli.export import export_main
@@ -26,8 +26,7 @@ from jax_mario.storage import rundir
 from jax_mario.training import evaluation
 
 # The corridor, small and quick: it learns to walk right within a few hundred agent steps.
-CORRIDOR = ["--env", "corridor", "--buffer-size", "300", "--train-every", "2", "--target-every", "50",
-            "--learning-starts", "32", "--no-progress", "--seed", "1"]
+CORRIDOR = corridor(1)
 RIGHT, LEFT = 1, 0
 
 
