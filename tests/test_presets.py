@@ -32,7 +32,7 @@ def test_train_records_the_preset_and_refuses_it_on_resume(tmp_path, capsys):
     d = tmp_path / "run"
     # 40 steps, before the preset's learning_starts: no update, only the bookkeeping.
     assert train_main(["--preset", "flag", "--env", "corridor", "--total-steps", "40", "--buffer-size", "300",
-                       "--num-envs", "1", "--run-dir", str(d), "--no-progress"]) == 0
+                       "--num-envs", "1", "--network", "small", "--run-dir", str(d), "--no-progress"]) == 0
     record = json.loads((d / "config.json").read_text())
     assert record["preset"] == "flag"
     config = read_config(d)
@@ -48,7 +48,7 @@ def test_train_records_the_preset_and_refuses_it_on_resume(tmp_path, capsys):
 def test_train_without_a_preset_records_null_and_old_configs_still_read(tmp_path):
     d = tmp_path / "plain"
     assert train_main(["--env", "corridor", "--total-steps", "20", "--buffer-size", "300", "--run-dir", str(d),
-                       "--no-progress"]) == 0
+                       "--network", "small", "--no-progress"]) == 0
     record = json.loads((d / "config.json").read_text())
     assert record["preset"] is None
     del record["preset"]  # as written before presets
@@ -73,7 +73,7 @@ def test_the_demo_preset_is_the_flag_preset_with_the_demonstration_and_the_backw
     # On the corridor its demonstration is the corridor's shortest path; a few pre-training updates.
     d = tmp_path / "run"
     assert train_main(["--preset", "demo", "--env", "corridor", "--total-steps", "60", "--buffer-size", "300",
-                       "--num-envs", "1", "--demo-pretrain", "5", "--learning-starts", "32", "--run-dir", str(d),
+                       "--num-envs", "1", "--demo-pretrain", "5", "--learning-starts", "32", "--network", "small", "--run-dir", str(d),
                        "--no-progress"]) == 0
     config = read_config(d)
     assert (config.demo, config.restarts, config.demo_pretrain) == ("search", "backward", 5)

@@ -17,7 +17,7 @@ from jax_mario.cli.train import train_main
 def corridor_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("corridor") / "run"
     assert train_main(["--env", "corridor", "--total-steps", "300", "--buffer-size", "500", "--learning-starts",
-                       "100", "--run-dir", str(d), "--no-progress", "--train-every", "2"]) == 0
+                       "100", "--run-dir", str(d), "--no-progress", "--train-every", "2", "--network", "small"]) == 0
     return d
 
 

@@ -215,7 +215,8 @@ def test_the_last_checkpoint_is_written_once_when_the_interval_divides_the_budge
             saves.append(self.p.steps)
 
     saves = []
-    config = Config(env="corridor", buffer_size=300, learning_starts=10**6, total_steps=200, checkpoint_every=100)
+    config = Config(env="corridor", buffer_size=300, learning_starts=10**6, total_steps=200, checkpoint_every=100,
+                    network="small")
     assert Counting(config, tmp_path / "even", progress_bar=False).run().exit_code == 0
     assert saves == [100, 200]
     saves.clear()

@@ -59,6 +59,6 @@ def test_train_py_shows_agent_steps_of_its_budget(tmp_path, capsys):
     from jax_mario.cli.train import train_main
 
     assert train_main(["--env", "corridor", "--buffer-size", "300", "--stall-steps", "8", "--total-steps", "120",
-                       "--run-dir", str(tmp_path / "run")]) == 0
+                       "--network", "small", "--run-dir", str(tmp_path / "run")]) == 0
     err = capsys.readouterr().err
     assert re.search(r"\b120/120 \[", err), err[-500:]  # the last refresh of the bar: all 120 steps

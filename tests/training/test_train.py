@@ -262,7 +262,7 @@ def test_a_full_disk_stops_with_one_line_and_a_later_resume_works(tmp_path):
     """A file-size limit in the child (RLIMIT_FSIZE; Python ignores SIGXFSZ, so writes fail with
     EFBIG) stands in for a full disk: the checkpoint fails, the previous one stays."""
     flags = ["--env", "corridor", "--buffer-size", "300", "--stall-steps", "8", "--checkpoint-every", "100",
-             "--train-every", "4", "--no-progress", "--seed", "1"]
+             "--train-every", "4", "--network", "small", "--no-progress", "--seed", "1"]
     d, ref = tmp_path / "run", tmp_path / "ref"
     assert train_main([*flags, "--run-dir", str(d), "--total-steps", "100"]) == 0
     limited = ("import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20)); "
