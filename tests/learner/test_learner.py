@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import rlax
 
-from jax_mario.learner.networks import QNetwork, init_params, num_params
+from jax_mario.learner.networks import FEATURES, QNetwork, init_params, num_params
 from jax_mario.learner.updates import bootstrap_target, create_state, huber, update
 from jax_mario.replay.batch import Batch
 
@@ -140,7 +140,8 @@ def same(a, b) -> bool:
 
 @pytest.mark.parametrize("variant", ["dqn", "dqn-target", "ddqn"])
 def test_update_lowers_the_loss_and_moves_only_online_params(variant):
-    state = create_state(jax.random.key(0), 5, variant=variant)
+    # The small network: the optimiser's bookkeeping, not the CNN (test_learning trains the paper's).
+    state = create_state(jax.random.key(0), 5, variant=variant, features=FEATURES["small"])
     init_target = state.target_params
     batch = fixed_batch()
     losses = []

@@ -69,7 +69,8 @@ def test_a_restored_episode_goes_on_exactly_as_the_original(reward):
 def test_a_finished_episode_has_no_snapshot():
     env = make_env()
     env.reset()
-    play(env, [0] * 3000)  # stands still until the clock runs out: terminated
+    *_, (_, _, terminated, _, info) = play(env, [1] * 3000)  # walks right into the first Goomba (~40 steps)
+    assert terminated and not info["flag_get"]
     with pytest.raises(RuntimeError, match="finished episode"):
         env.snapshot()
 
