@@ -30,6 +30,13 @@ def players():
     players.close()
 
 
+@pytest.fixture(scope="module")
+def path(players):
+    """The shipped agent's greedy episode (starts, actions, row), played once for the module."""
+    ps, params = players
+    return greedy_path(ps.envs[0], ps.q_fn, params)
+
+
 def replayed(players, params, prefix: list[int], action: int, horizon: int) -> dict:
     """The oracle: from reset, the actions of ``prefix``, then ``action``, then greedy for ``horizon`` steps."""
     env = players.envs[0]
@@ -46,18 +53,17 @@ def replayed(players, params, prefix: list[int], action: int, horizon: int) -> d
     return {"outcome": outcome, "end_x": max_x, "steps_after": length - len(prefix) - 1}
 
 
-def test_the_greedy_path_is_the_shipped_agents_clear(players):
-    ps, params = players
-    starts, actions, greedy = greedy_path(ps.envs[0], ps.q_fn, params)
+def test_the_greedy_path_is_the_shipped_agents_clear(path):
+    starts, actions, greedy = path
     assert greedy["flag_get"] and greedy["length"] == len(actions) == len(starts)
     assert [s.length for s in starts] == list(range(len(actions)))
 
 
-def test_every_branch_is_the_episode_replayed_from_the_level_start(players):
+def test_every_branch_is_the_episode_replayed_from_the_level_start(players, path):
     ps, params = players
     every, horizon = 150, 30
     greedy, rows = probe(ps, params, every=every, horizon=horizon, chunk=5)  # 3 chunks, one short
-    _, actions, _ = greedy_path(ps.envs[0], ps.q_fn, params)
+    _, actions, _ = path
     steps = list(range(0, len(actions), every))
     assert [(r["step"], r["action"]) for r in rows] == [(t, a) for t in steps for a in range(5) if a != actions[t]]
     for r in rows:
@@ -67,10 +73,10 @@ def test_every_branch_is_the_episode_replayed_from_the_level_start(players):
     assert any(r["outcome"] == "alive" for r in rows)
 
 
-def test_a_branch_played_to_its_end_ends_in_a_flag_or_a_loss(players):
+def test_a_branch_played_to_its_end_ends_in_a_flag_or_a_loss(players, path):
     ps, params = players
     _, rows = probe(ps, params, every=150)
-    _, actions, _ = greedy_path(ps.envs[0], ps.q_fn, params)
+    _, actions, _ = path
     assert {r["outcome"] for r in rows} <= {"flag", "lost"}
     r = rows[-1]
     oracle = replayed(ps, params, actions[:r["step"]], r["action"], 10**6)
