@@ -92,9 +92,11 @@ def test_parameter_counts_of_both_heads():
     assert CONVS == 77_984
     value, advantage = HIDDEN + 512 * 1 + 1, HIDDEN + 512 * 5 + 5
     assert (value, advantage) == (1_606_657, 1_608_709)
-    dueling = init_params(jax.random.key(0), 5, dueling=True)
+    # Shapes alone (jax.eval_shape): the counts need no numbers computed.
+    dueling = jax.eval_shape(lambda: init_params(jax.random.key(0), 5, dueling=True))
     assert num_params(dueling) == CONVS + value + advantage == 3_293_350
-    assert num_params(init_params(jax.random.key(0), 5)) == CONVS + (HIDDEN + 512 * 5 + 5) == 1_686_693
+    plain = jax.eval_shape(lambda: init_params(jax.random.key(0), 5))
+    assert num_params(plain) == CONVS + (HIDDEN + 512 * 5 + 5) == 1_686_693
     shapes = {k: v["kernel"].shape for k, v in dueling["params"].items()}
     assert shapes == {"Conv_0": (8, 8, 4, 32), "Conv_1": (4, 4, 32, 64), "Conv_2": (3, 3, 64, 64),
                       "value_hidden": (3136, 512), "value": (512, 1),
@@ -148,8 +150,8 @@ def test_dueling_he_initialisation():
 
 
 def test_head_of_and_the_cached_networks():
-    assert head_of(init_params(jax.random.key(0), 5)) == Head(5, False)
-    assert head_of(init_params(jax.random.key(0), 2, dueling=True)) == Head(2, True)
+    assert head_of(jax.eval_shape(lambda: init_params(jax.random.key(0), 5))) == Head(5, False)
+    assert head_of(jax.eval_shape(lambda: init_params(jax.random.key(0), 2, dueling=True))) == Head(2, True)
     template = jax.eval_shape(lambda k: init_params(k, 7, dueling=True), jax.random.key(0))
     assert head_of(template) == Head(7, True)
     with pytest.raises(ValueError, match="not Q-network params"):

@@ -91,14 +91,16 @@ def test_an_ensemble_plays_the_mean_of_its_members_own_q_values(dueling):
 
 
 def test_members_of_different_networks_do_not_stack():
-    plain, dueling = init_params(jax.random.key(0), 5), init_params(jax.random.key(1), 5, dueling=True)
+    # The members' shapes are all a stack checks (jax.eval_shape: nothing computed or compiled).
+    plain = jax.eval_shape(lambda: init_params(jax.random.key(0), 5))
+    dueling = jax.eval_shape(lambda: init_params(jax.random.key(1), 5, dueling=True))
     with pytest.raises(ValueError, match="member 2 is not the same network as member 1 "
                                          r"\(dueling head, 5 actions against plain head, 5 actions\)"):
         stack([plain, dueling])
     with pytest.raises(ValueError, match="member 2 is not the same network .*3 actions"):
-        stack([plain, init_params(jax.random.key(2), 3)])
+        stack([plain, jax.eval_shape(lambda: init_params(jax.random.key(2), 3))])
     with pytest.raises(ValueError, match="member 1 is itself a stack"):
-        stack([stack([plain, plain]), plain])
+        stack([jax.eval_shape(stack, [plain, plain]), plain])
 
 
 def test_a_stack_is_one_msgpack_file_that_loads_checked(tmp_path):

@@ -27,14 +27,16 @@ def test_the_sizes_by_hand():
     dense = (7 * 7 * c3 + 1) * hidden + (hidden + 1) * 5
     assert num_params(init_params(jax.random.key(0), 5, features=FEATURES["small"])) == convs + dense == 14_873
     assert FEATURES["nature"] == NATURE == (32, 64, 64, 512)
-    assert num_params(init_params(jax.random.key(0), 5)) == 1_686_693  # the paper's, unchanged
+    # The paper's, unchanged; counted on shapes alone (jax.eval_shape: nothing is computed or compiled).
+    assert num_params(jax.eval_shape(lambda: init_params(jax.random.key(0), 5))) == 1_686_693
 
 
 @pytest.mark.parametrize("dueling", [False, True])
 def test_a_params_pytree_says_its_size(dueling):
     small = FEATURES["small"]
     assert head_of(init_params(jax.random.key(0), 3, dueling=dueling, features=small)) == Head(3, dueling, small)
-    assert head_of(init_params(jax.random.key(0), 3, dueling=dueling)) == Head(3, dueling, NATURE)
+    assert head_of(jax.eval_shape(lambda: init_params(jax.random.key(0), 3, dueling=dueling))) == \
+        Head(3, dueling, NATURE)
     state = create_state(jax.random.key(1), 3, dueling=dueling, features=small)
     assert state.apply_fn == q_network(3, dueling, small).apply != q_network(3, dueling).apply
     obs = jnp.zeros((2, 4, 84, 84), jnp.uint8)
