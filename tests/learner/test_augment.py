@@ -78,7 +78,8 @@ def test_the_update_trains_on_the_shifted_batch_drawn_from_seed_and_step():
 def test_a_run_with_the_shift_resumes_exactly(tmp_path):
     from runs import resumed_equals_one_go
 
-    resumed_equals_one_go(tmp_path, ["--augment-shift", "4"], total=240)
+    # The shift lives in the update: the corridor's frames exercise it as Mario's would, without an emulator.
+    resumed_equals_one_go(tmp_path, ["--env", "corridor", "--augment-shift", "4"], total=240)
 
 
 def test_a_negative_shift_is_refused_in_one_line(capsys):
