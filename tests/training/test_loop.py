@@ -55,11 +55,12 @@ def test_threads_and_processes_give_the_same_run(tmp_path):
 def test_the_run_does_not_depend_on_a_second_cpu_device(tmp_path):
     # In this process the overlapped loop acts on a second CPU device (conftest); a process
     # whose JAX started first has one device, shared by acting and learning.
-    assert train(tmp_path / "two", "--total-steps", "200") == 0
+    # The corridor: the devices, not the emulator, are the question.
+    assert train(tmp_path / "two", "--env", "corridor", "--total-steps", "200") == 0
     code = ("import sys, jax; assert len(jax.devices()) == 1; from jax_mario.cli.train import train_main; "
             "sys.exit(train_main(sys.argv[1:]))")
-    subprocess.run([sys.executable, "-c", code, *SMALL, "--run-dir", str(tmp_path / "one"), "--total-steps", "200"],
-                   cwd=ROOT, check=True, capture_output=True)
+    subprocess.run([sys.executable, "-c", code, *SMALL, "--env", "corridor", "--run-dir", str(tmp_path / "one"),
+                    "--total-steps", "200"], cwd=ROOT, check=True, capture_output=True)
     assert rows(tmp_path / "one") == rows(tmp_path / "two") and len(rows(tmp_path / "one")) >= 1
     assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "two" / "params.msgpack").read_bytes()
 
