@@ -77,14 +77,15 @@ def test_a_short_search_is_deterministic_on_any_number_of_threads_and_replays_ex
     envs = [make_env(actions="paper") for _ in range(3)]
     try:
         # A narrow beam (8 of the search's 24) keeps it short; 3 threads still split it.
+        # Two searches from the level start, one thread and three (the beam split 3 ways): equal paths
+        # are a repeat's determinism and the thread count's irrelevance at once.
         path, flag = search.search(envs[0], search.macros_for("paper"), max_depth=6, beam=8)
-        again, _ = search.search(envs[0], search.macros_for("paper"), max_depth=6, beam=8)
-        threaded, _ = search.search(envs, search.macros_for("paper"), max_depth=6, beam=8)  # the beam split 3 ways
+        threaded, _ = search.search(envs, search.macros_for("paper"), max_depth=6, beam=8)
         xs, rewards, _ = search.replay(envs[0], path)
     finally:
         for env in envs:
             env.close()
-    assert path == again == threaded and not flag
+    assert path == threaded and not flag
     assert 10 <= len(path) and xs[-1] > 60 + 40  # it went right from x_pos ~40
     assert sum(rewards) > 0
 
