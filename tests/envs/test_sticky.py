@@ -66,8 +66,9 @@ def test_training_steps_the_repeated_action_and_replays_the_chosen_one(tmp_path)
 def test_a_run_with_sticky_training_resumes_as_one_that_never_stopped(tmp_path):
     from runs import resumed_equals_one_go
 
-    resumed_equals_one_go(tmp_path, ["--train-sticky", "0.25", "--num-envs", "2", "--checkpoint-every", "1000"],
-                          total=240)
+    # The trainer repeats the actions, whatever the game: the corridor, without an emulator.
+    resumed_equals_one_go(tmp_path, ["--env", "corridor", "--train-sticky", "0.25", "--num-envs", "2",
+                                     "--checkpoint-every", "1000"], total=240)
 
 
 def test_bad_train_sticky_exits_2(tmp_path):

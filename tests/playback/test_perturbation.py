@@ -61,8 +61,8 @@ def test_the_greedy_path_is_the_shipped_agents_clear(path):
 
 def test_every_branch_is_the_episode_replayed_from_the_level_start(players, path):
     ps, params = players
-    every, horizon = 150, 30
-    greedy, rows = probe(ps, params, every=every, horizon=horizon, chunk=5)  # 3 chunks, one short
+    every, horizon = 200, 30  # steps 0 and 200: each oracle replays its prefix from the level start
+    greedy, rows = probe(ps, params, every=every, horizon=horizon, chunk=3)  # 8 branches: 3 chunks, one short
     _, actions, _ = path
     steps = list(range(0, len(actions), every))
     assert [(r["step"], r["action"]) for r in rows] == [(t, a) for t in steps for a in range(5) if a != actions[t]]

@@ -31,22 +31,23 @@ def test_known_values_and_the_summary_carries_it():
 # -- evaluate.py --envs: the lockstep players, both cores -------------------------------------
 
 
-def _lockstep(capsys, envs: int, *extra) -> dict:
+def _lockstep(capsys, envs: int) -> dict:
     import json
     from pathlib import Path
 
     from jax_mario.cli.evaluate import evaluate_main
 
     model = Path(__file__).resolve().parents[2] / "models" / "ddqn-1-1.msgpack"
-    assert evaluate_main([str(model), "--episodes", "4", "--epsilon", "0.02", "--seed", "5", "--envs", str(envs),
-                          "--json", *extra]) == 0
+    # Three episodes: on two environments one of them plays two, so an episode's draws follow it, not its slot.
+    assert evaluate_main([str(model), "--episodes", "3", "--epsilon", "0.02", "--seed", "5", "--envs", str(envs),
+                          "--json"]) == 0
     return json.loads(capsys.readouterr().out)
 
 
 def test_the_figures_do_not_depend_on_the_number_of_environments(capsys):
     one, two = _lockstep(capsys, 1), _lockstep(capsys, 2)
     assert one["per_episode"] == two["per_episode"] and two["envs"] == 2
-    assert one["win_rate_ci"] == pytest.approx(list(wilson_interval(sum(r["flag_get"] for r in one["per_episode"]), 4)))
+    assert one["win_rate_ci"] == pytest.approx(list(wilson_interval(sum(r["flag_get"] for r in one["per_episode"]), 3)))
 
 
 @pytest.mark.parametrize("flags", [["--random", "--envs", "0"], ["--random", "--envs", "2", "--record", "x.gif"],
