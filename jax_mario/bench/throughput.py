@@ -74,9 +74,9 @@ def _prioritized_seconds(buf, td, size: int = 32, calls: int = 200) -> float:
     return _time_per_call(one, calls)
 
 
-def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_000, size: int = 30_000,
+def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_000, capacity: int = 30_000,
                   features: tuple | None = None) -> dict:
-    """Updates/s at batch 32 and 256, replay sampling (uniform and prioritized, from buffers of ``size``
+    """Updates/s at batch 32 and 256, replay sampling (uniform and prioritized, from buffers of ``capacity``
     transitions, the paper's 30,000, and from a frame buffer of ``big``) as a share of an update, and
     K updates per jitted call against K separate calls; each figure next to its reference. ``features``:
     the network's sizes (None: the paper's CNN)."""
@@ -88,7 +88,7 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_
 
     rng = np.random.default_rng(0)
     pool = rng.integers(0, 256, (64, 4, 84, 84), dtype=np.uint8)
-    buffers = {"stacks": filled_stacks(size, pool), "frames": filled_frames(size, pool)}
+    buffers = {"stacks": filled_stacks(capacity, pool), "frames": filled_frames(capacity, pool)}
     state = create_state(jax.random.key(0), 5, "ddqn", **({} if features is None else {"features": features}))
     result = {"benchmark": "learner", "device": str(jax.devices()[0]), "calls": calls, "k": k}
 

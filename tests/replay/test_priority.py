@@ -377,7 +377,7 @@ def test_the_learner_benchmark_reports_the_sampling_share_of_an_update():
     from jax_mario.learner.networks import FEATURES
 
     # The arithmetic of the figures, not the figures: small buffers and network, no 1,000,000-transition buffer.
-    res = bench_learner(calls=2, k=2, progress=lambda m: None, big=0, size=2_000, features=FEATURES["small"])
+    res = bench_learner(calls=2, k=2, progress=lambda m: None, big=0, capacity=2_000, features=FEATURES["small"])
     shares = [res[f"{kind}_{name}"] for kind in ("sample_share", "prioritized_share") for name in ("stacks", "frames")]
     assert res["ratio"] == max(shares) and 0 < res["ratio"] < 1
     update_ms = 1e3 / res["updates_per_s_batch32"]
