@@ -93,7 +93,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     from jax_mario.playback.episodes import Recorder, evaluate, write_trace
     from jax_mario.playback.window import NoDisplay, Sinks, Window, check_display
     from jax_mario.storage.shipped import load_policy
-    from jax_mario.training.build import make_environment
+    from jax_mario.training.build import make_environment, num_actions
 
     try:
         config, params_path, dueling = (Config(), None, None) if args.source is None \
@@ -103,9 +103,10 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         config = config.replace(**changes)
         if args.render:
             check_display()  # before anything is loaded or played
+        # The params first: a bad file fails before the emulator starts.
+        params = None if args.random else load_policy(params_path, num_actions(config), dueling, args.ensemble)
         env = make_environment(config, render_mode="rgb_array" if args.record or args.render else None,
                                sticky=args.sticky)
-        params = None if args.random else load_policy(params_path, int(env.action_space.n), dueling, args.ensemble)
     except ValueError as e:
         parser.error(str(e))
     except (FileError, NoDisplay, FileNotFoundError) as e:

@@ -39,13 +39,15 @@ def perturb_main(argv: list[str] | None = None) -> int:
 
     from jax_mario.playback.perturbation import probe, summarize, write_rows
     from jax_mario.storage.shipped import load_policy
+    from jax_mario.training.build import num_actions
     from jax_mario.training.evaluation import Players
 
     try:
         config, params_path, dueling = params_source(Path(args.source), args.params)
+        # The params first: a bad file fails before the emulators start.
+        params = load_policy(params_path, num_actions(config), dueling, args.ensemble)
         players = Players(config, args.slots)
         names = players.envs[0].get_action_meanings()
-        params = load_policy(params_path, players.num_actions, dueling, args.ensemble)
     except ValueError as e:
         parser.error(str(e))
     except (FileError, FileNotFoundError) as e:

@@ -7,8 +7,10 @@ import pytest
 from gym_super_mario_bros import SuperMarioBrosEnv
 
 from jax_mario import ACTION_SETS, make_env
+from jax_mario.config import Config
 from jax_mario.envs.actions import action_bytes
 from jax_mario.envs.preprocessing import downsample, max_pool, paper_frame_reward
+from jax_mario.training.build import num_actions
 
 RIGHT = 1  # "Move Right" in the paper's action set
 FRAMES_TO_FIRST_GOOMBA = 160  # walking right from the start of 1-1, measured once, deterministic
@@ -214,8 +216,11 @@ def test_every_world_and_stage(world):
 def test_action_sets_and_render():
     for name, buttons in ACTION_SETS.items():
         env = make_env(actions=name)
-        assert env.action_space.n == len(buttons) == len(env.get_action_meanings())
+        # num_actions reads the count off the config, as the command lines do before any emulator starts.
+        assert env.action_space.n == len(buttons) == len(env.get_action_meanings()) == num_actions(Config(actions=name))
         env.close()
+    assert [num_actions(Config(actions=a)) for a in ("paper", "right_only", "simple", "complex")] == [5, 5, 7, 12]
+    assert num_actions(Config(env="corridor")) == 2
     env = make_env(render_mode="rgb_array")
     env.reset()
     env.step(RIGHT)
