@@ -108,14 +108,15 @@ def test_acting_params_lag_one_update_call_when_overlapped(tmp_path, loop):
 
 def test_resume_equals_one_go_with_two_environments_overlapped(tmp_path):
     one, split = tmp_path / "one", tmp_path / "split"
-    flags = ("--loop", "overlapped", "--n-step", "2", "--replay", "frames")
-    assert train(one, "--total-steps", "480", *flags) == 0
-    assert train(split, "--total-steps", "240", *flags) == 0
-    template = create_state(jax.random.key(0), 5, target_every=50, features=FEATURES["small"])
+    flags = ("--env", "corridor", "--loop", "overlapped", "--n-step", "2", "--replay", "frames")  # the loop, not the game
+    # Split at 244: both corridors are then inside an episode (5 and 2 steps in), their stacks mid-way.
+    assert train(one, "--total-steps", "488", *flags) == 0
+    assert train(split, "--total-steps", "244", *flags) == 0
+    template = create_state(jax.random.key(0), 2, target_every=50, features=FEATURES["small"])  # left, right
     mid = load_checkpoint(split, template, FrameReplayBuffer(300, (4, 84, 84), 0))
     assert all(e["actions"] for e in mid["progress"]["envs"]), "both environments should be inside an episode"
     assert mid["acting"] is not None and not same_tree(mid["acting"], mid["learner"].params)
-    assert train_main(["--resume", str(split), "--total-steps", "480", "--no-progress"]) == 0
+    assert train_main(["--resume", str(split), "--total-steps", "488", "--no-progress"]) == 0
 
     assert rows(one) == rows(split) and len(rows(one)) >= 3
     assert (one / "params.msgpack").read_bytes() == (split / "params.msgpack").read_bytes()
