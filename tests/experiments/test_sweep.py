@@ -156,12 +156,14 @@ def test_claim_refuses_another_grid_but_a_larger_budget(tmp_path):
         grid.claim(tmp_path, grid.grid_record(["ddqn"], [0, 1], {"total_steps": 900, "lr": 0.001}, None))
 
 
-def test_status_new_continue_done(tmp_path, reference):
+def test_status_new_continue_done(tmp_path):
     trial = grid.make_grid(tmp_path, ["ddqn"], [0], {"env": "corridor", "buffer_size": 300, "stall_steps": 8,
                                                      "train_every": 2, "target_every": 50, "checkpoint_every": 100,
-                                                     "total_steps": 200}, None)[0]
+                                                     "network": "small", "total_steps": 200}, None)[0]
     assert grid.status(trial) == "new"
-    ref = reference("ddqn", 0, 200)
+    ref = tmp_path / "ref"  # bin/train.py's run of the trial's settings
+    assert train_main([*FLAGS, "--network", "small", "--variant", "ddqn", "--seed", "0", "--total-steps", "200",
+                       "--run-dir", str(ref), "--no-progress"]) == 0
     done = trial.__class__(trial.name, trial.config.replace(run_dir=str(ref)), None)
     assert grid.status(done) == "done"
     # The last episode ended before the budget; the progress line still shows all of it.
