@@ -21,8 +21,8 @@ from jax_mario.demo.search import cache_path, read_demo
 from jax_mario.training.build import demo_cache
 
 DEMO_1_1 = Path(__file__).resolve().parents[1] / "data" / "demo-1-1-paper-skip4-paper.json"
-TINY = ["learn", "--env", "corridor", "--seeds", "0", "--fresh-episodes", "2", "--buffer-size", "300",
-        "--learning-starts", "60", "--no-progress", "--json"]
+TINY = ["learn", "--env", "corridor", "--network", "small", "--seeds", "0", "--fresh-episodes", "2",
+        "--buffer-size", "300", "--learning-starts", "60", "--no-progress", "--json"]
 
 
 def bench(capsys, root, *flags) -> tuple[int, dict | None, str]:
