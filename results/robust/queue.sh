@@ -23,4 +23,18 @@ C2=~/runs/code-eb3b2a2  # a detached worktree of eb3b2a2 (issue 36's house with 
 job robust-a-500k-seed0 $C2 ~/runs/robust-a/seed0-500k.json ~/runs/robust-a/seed0.log \
   bin/bench.py learn --preset demo --seeds 0 --total-steps 500000 --train-sticky 0.25 --backward-noise 8 \
   --keep-clears --run-root ~/runs/robust-a --no-progress --json
+# 2026-12-21 18:3x: the untried levers together, from scratch, same seed and budget as robust-a: the demonstration
+# annealed away after the first greedy clear (share and margin to 0 over 100k agent steps, so that off the path the
+# TD target decides) and DrQ's random shift (Kostrikov et al. 2021), beside robust-a's sticky training and noisy starts.
+# 2026-12-21 20:2x: robust-b stopped for good at 134,336 agent steps: no greedy clear by 130k (robust-a's first at 25k),
+# its flags from the curriculum's starts falling to 1 in its last 300 episodes (robust-a 12-16): the shift held it back,
+# and the anneal never began (it waits for the first greedy clear). Kept in ~/runs/robust-b, not resumed:
+# job robust-b-500k-seed0 $C2 ~/runs/robust-b/seed0-500k.json ~/runs/robust-b/seed0.log \
+#   bin/bench.py learn --preset demo --seeds 0 --total-steps 500000 --train-sticky 0.25 --backward-noise 8 \
+#   --demo-anneal 100000 --augment-shift 4 --keep-clears --run-root ~/runs/robust-b --no-progress --json
+# robust-c: robust-a's recipe with the demonstration annealed away after the first greedy clear (share and margin to
+# 0 over 100k agent steps), no shift: the anneal alone against robust-a, same seed and budget.
+job robust-c-500k-seed0 $C2 ~/runs/robust-c/seed0-500k.json ~/runs/robust-c/seed0.log \
+  bin/bench.py learn --preset demo --seeds 0 --total-steps 500000 --train-sticky 0.25 --backward-noise 8 \
+  --demo-anneal 100000 --keep-clears --run-root ~/runs/robust-c --no-progress --json
 echo "queue: all done"
