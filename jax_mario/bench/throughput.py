@@ -82,6 +82,7 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_
     the network's sizes (None: the paper's CNN)."""
     import jax
 
+    from jax_mario.learner.networks import NATURE
     from jax_mario.learner.updates import create_state, update, update_many
     from jax_mario.replay.batch import stack
     from jax_mario.replay.prioritized import PrioritizedReplay
@@ -89,7 +90,7 @@ def bench_learner(calls: int = 20, k: int = 8, progress=print, big: int = 1_000_
     rng = np.random.default_rng(0)
     pool = rng.integers(0, 256, (64, 4, 84, 84), dtype=np.uint8)
     buffers = {"stacks": filled_stacks(capacity, pool), "frames": filled_frames(capacity, pool)}
-    state = create_state(jax.random.key(0), 5, "ddqn", **({} if features is None else {"features": features}))
+    state = create_state(jax.random.key(0), 5, "ddqn", features=features or NATURE)
     result = {"benchmark": "learner", "device": str(jax.devices()[0]), "calls": calls, "k": k}
 
     def step(batch):

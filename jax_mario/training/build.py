@@ -9,8 +9,8 @@ from pathlib import Path
 
 from jax_mario.config import Config
 from jax_mario.demo.search import Demo, DemoError, cached_demo
-from jax_mario.envs import corridor
 from jax_mario.envs.actions import ACTION_SETS
+from jax_mario.envs.corridor import ACTIONS as CORRIDOR_ACTIONS
 from jax_mario.envs.corridor import Corridor
 from jax_mario.envs.mario import make_env
 from jax_mario.replay.buffer import ReplayBuffer
@@ -32,7 +32,7 @@ def make_environment(config: Config, render_mode: str | None = None, sticky: flo
 
 def num_actions(config: Config) -> int:
     """The size of the action set the config's environment plays, without starting an emulator."""
-    return len(corridor.ACTIONS) if config.env == "corridor" else len(ACTION_SETS[config.actions])
+    return len(CORRIDOR_ACTIONS) if config.env == "corridor" else len(ACTION_SETS[config.actions])
 
 
 def demo_cache(run_dir: Path) -> Path:
