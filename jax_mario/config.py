@@ -32,6 +32,7 @@ DEMOS = ("none", "search")
 ACTORS = ("threads", "processes")
 LOOPS = ("overlapped", "sequential")
 NETWORKS = ("nature", "small")  # jax_mario.learner.networks.FEATURES' keys
+STICKY_AT = ("step", "frame")  # jax_mario.envs.sticky.executed: a whole agent step, or Machado et al.'s frame
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,8 @@ class Config:
     epsilon_steps: int = _opt(100_000, "agent steps of the linear schedule", bounds=POSITIVE_INT)
     train_sticky: float = _opt(0.0, "sticky actions in training (Machado et al. 2018): repeat the last action with "
                                "this probability", bounds=Bounds(0, 1, high_open=True))
+    train_sticky_at: str = _opt("step", "what --train-sticky repeats: a whole agent step, or each frame (Machado's, "
+                                "as evaluations)", STICKY_AT)
     # -- replay ----------------------------------------------------------------------------------
     buffer_size: int = _opt(30_000, "replay capacity in transitions", bounds=POSITIVE_INT)
     replay: str = _opt("auto", "stacks (the paper's), frames (each frame once), auto: frames above 100,000",
@@ -194,6 +197,8 @@ class Config:
                  "repairs are searched: give --demo search too")
         _require("restarts", self.restarts != "backward" or self.demo != "none",
                  "backward starts from a demonstration: give --demo search too")
+        _require("train_sticky_at", self.train_sticky_at == "step" or self.env == "mario",
+                 "the corridor has no frames: give --train-sticky-at step")
         _require("demo_anneal", self.demo_anneal == 0 or (self.demo != "none" and self.eval_every is not None),
                  "anneals from the first greedy clear of an evaluation: give --demo and --eval-every too")
 

@@ -19,14 +19,22 @@ from multiprocessing import shared_memory
 import numpy as np
 
 from jax_mario.config import ACTORS
+from jax_mario.envs.sticky import unpack
 
 
 class ActorError(RuntimeError):
     """An environment's worker process died; the caller's state is as of the last full step."""
 
 
+def _execute(env, code: int):
+    """``env.step`` of an executed step: an action, or an action with its onset delayed (sticky
+    training at the frame, packed in one int: jax_mario.envs.sticky.pack)."""
+    action, delay = unpack(int(code), env.action_space.n)
+    return env.step(action, delay) if delay else env.step(action)
+
+
 def _step_one(env, action):
-    obs, reward, terminated, truncated, info = env.step(action)
+    obs, reward, terminated, truncated, info = _execute(env, action)
     reset_obs = env.reset()[0] if terminated or truncated else obs
     return obs, reset_obs, reward, terminated, truncated, info
 
@@ -36,7 +44,7 @@ def _replay(env, seed: int | None, actions) -> np.ndarray:
     under way exactly (its frame stack and reward trackers too); return its observation."""
     obs = env.reset(seed=seed)[0]
     for a in actions:
-        obs = env.step(int(a))[0]
+        obs = _execute(env, a)[0]
     return obs
 
 
@@ -50,7 +58,7 @@ def _restore(env, saves: dict, key, path, after=()):
         saves[key] = env.snapshot()
     obs, info = env.restore(saves[key])
     for a in after:
-        obs, _, terminated, truncated, info = env.step(int(a))
+        obs, _, terminated, truncated, info = _execute(env, a)
         if terminated or truncated:  # a perturbation that ends the episode starts nothing
             obs, info = env.restore(saves[key])
             return obs, {**info, "after": 0}

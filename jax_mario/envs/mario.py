@@ -53,6 +53,7 @@ class Snapshot:
     x_max: int
     stall: int
     trackers: tuple
+    last_byte: int = 0  # the buttons of the last frame, which sticky actions repeat
 
 
 def _check_choice(name: str, value, choices) -> None:
@@ -188,7 +189,7 @@ class MarioEnv(gym.Env):
             raise RuntimeError("snapshot() of a finished episode: there is no state to continue from")
         trackers = tuple(getattr(self.nes, name) for name in PACKAGE_TRACKERS)
         return Snapshot(self.nes.dump_state(), self._stack.copy(), self._x, self._time, self._x_max, self._stall,
-                        trackers)
+                        trackers, self._last_byte)
 
     def restore(self, snapshot: Snapshot):
         """Continue from ``snapshot`` (of this or another MarioEnv of the same level in this process).
@@ -202,13 +203,15 @@ class MarioEnv(gym.Env):
             setattr(self.nes, name, value)
         self._stack[:] = snapshot.stack
         self._x, self._time, self._x_max, self._stall = snapshot.x, snapshot.time, snapshot.x_max, snapshot.stall
-        self._done = False
+        self._last_byte, self._done = snapshot.last_byte, False
         if self.render_mode == "rgb_array":
             self.frames = [self.nes.observation("rgb_array_contiguous")]
         return self._stack.copy(), self._info(0.0, 0.0, 0)
 
-    def step(self, action):
-        """Repeat ``action`` for ``frame_skip`` frames; return the Gymnasium 5-tuple."""
+    def step(self, action, delay: int = 0):
+        """Repeat ``action`` for ``frame_skip`` frames; return the Gymnasium 5-tuple. With ``delay``
+        (sticky training at the frame, jax_mario.envs.sticky), its first ``delay`` frames repeat the
+        previous frame's buttons instead."""
         if self._done:
             raise RuntimeError("step() called on a finished episode: call reset() first")
         try:
@@ -220,15 +223,16 @@ class MarioEnv(gym.Env):
                 f"invalid action {index} for the {self.action_set!r} action set: "
                 f"valid actions are 0..{len(self.controller_bytes) - 1}"
             )
+        if not 0 <= delay <= self.frame_skip:
+            raise ValueError(f"invalid delay {delay!r}: valid delays are 0..{self.frame_skip} frames")
         byte = self.controller_bytes[index]
         self.frames = []
         reward = unclipped = 0.0
         terminated = False
         frames = 0
         while frames < self.frame_skip and not terminated:
-            pressed = byte
-            if self.sticky and self._sticky_rng.random() < self.sticky:
-                pressed = self._last_byte
+            repeat = bool(self.sticky) and self._sticky_rng.random() < self.sticky  # a draw every frame when sticky
+            pressed = self._last_byte if repeat or frames < delay else byte
             self._last_byte = pressed
             u, r, terminated = self._advance(pressed)
             unclipped += u

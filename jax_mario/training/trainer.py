@@ -32,8 +32,8 @@ import numpy as np
 from tensorboardX import SummaryWriter
 
 from jax_mario.config import Config
+from jax_mario.envs import sticky
 from jax_mario.envs.actors import ActorError, make_actors
-from jax_mario.envs.sticky import sticky
 from jax_mario.storage import checkpoint, rundir
 from jax_mario.storage.files import FileError
 from jax_mario.training.agent import Agent
@@ -78,6 +78,7 @@ class Trainer:
         self.config, self.run_dir, self.progress_bar = config, Path(run_dir), progress_bar
         probe = make_environment(config)  # the spaces, before the actors exist (they may be subprocesses)
         num_actions, obs_shape = int(probe.action_space.n), probe.observation_space.shape
+        self.num_actions = num_actions
         self.level_start_x = int(probe.reset(seed=config.seed)[1]["x_pos"])  # where from-start episodes begin
         probe.close()
         self.demo = make_demo(config, demo_cache(self.run_dir), say or (lambda m: print(m, file=sys.stderr)))
@@ -180,8 +181,8 @@ class Trainer:
         epsilon = agent.epsilon(p.updates, p.steps)
         actions = agent.act(self.obs, epsilon, p.steps)
         # The replay keeps the chosen action, the episode the executed one (what a resume replays).
-        executed = sticky(actions, [e.actions[-1] if e.actions else None for e in p.envs], c.train_sticky,
-                          c.seed, p.steps)
+        executed = sticky.executed(actions, [e.actions[-1] if e.actions else None for e in p.envs],
+                                   c.train_sticky, c.train_sticky_at, c.seed, p.steps, self.num_actions, c.frame_skip)
         next_obs, obs, rewards, terminated, truncated, infos = self.actors.step(executed)
         for i, e in enumerate(p.envs):
             agent.observe(int(actions[i]), float(rewards[i]), next_obs[i], bool(terminated[i]), bool(truncated[i]),
