@@ -92,7 +92,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     from jax_mario.playback.episodes import Recorder, evaluate, write_trace
     from jax_mario.playback.window import NoDisplay, Sinks, Window, check_display
-    from jax_mario.storage.shipped import load_policy
+    from jax_mario.storage.shipped import load_policy, params_digest
     from jax_mario.training.build import make_environment, num_actions
 
     try:
@@ -131,6 +131,8 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     result = rundir.with_settings(result, config, args.seed, args.source, args.record, args.sticky)
     if args.ensemble:
         result["ensemble"] = args.ensemble
+    if params is not None:  # which params these figures are of (bin/export.py --figures checks it)
+        result["params_sha256"] = params_digest(params)
     if args.save:
         print(f"saved to {rundir.save_evaluation(Path(args.source), result)}", file=sys.stderr)
     if args.json:

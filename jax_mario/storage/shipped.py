@@ -2,14 +2,17 @@
 
 ``bin/export.py RUN_DIR --params best --out models/NAME.msgpack`` copies a run's params (its
 last, or its best evaluation's, jax_mario.training.evaluation) to ``NAME.msgpack`` and writes
-``NAME.json`` next to it: the run's config.json record (settings, preset, versions, commit)
-and where the params came from. The params file stays a plain ``flax.serialization`` msgpack
+``NAME.json`` next to it: the run's config.json record (settings, preset, versions, commit),
+where the params came from, and with ``--figures`` the evaluations that measured them
+(``bin/evaluate.py --json`` results, each naming the params it played by :func:`params_digest`,
+so that a figure cannot be recorded beside other params than its own). The params file stays a plain ``flax.serialization`` msgpack
 that anyone can restore without this package; ``bin/evaluate.py NAME.msgpack`` reads the JSON
 to play it on its own level, action set, frame skip and head.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -43,12 +46,44 @@ def read_model_config(params_path: Path) -> Config | None:
         raise FileError(f"{path}: not a model's config ({e})") from None
 
 
-def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = ()) -> dict:
+def params_digest(params) -> str:
+    """The sha256 of params as ``flax.serialization.to_bytes`` writes them: which params a figure measured."""
+    from flax import serialization
+
+    return hashlib.sha256(serialization.to_bytes(params)).hexdigest()
+
+
+FIGURE_KEYS = ("epsilon", "sticky", "episodes", "seed", "win_rate", "win_rate_ci", "mean_max_x_pos", "max_max_x_pos",
+               "world", "stage")
+
+
+def read_figures(paths, digest: str) -> list[dict]:
+    """The evaluations in ``paths`` (evaluate.py --json results) as a model's record keeps them, without
+    their episodes; FileError, one line, for one that is unreadable or measured other params."""
+    figures = []
+    for path in map(Path, paths):
+        try:
+            result = json.loads(path.read_text())
+            measured = result.get("params_sha256")
+            missing = [k for k in FIGURE_KEYS if k not in result]
+        except (OSError, ValueError, AttributeError) as e:
+            raise FileError(f"{path}: not an evaluation's JSON ({e})") from None
+        if missing or measured is None:
+            raise FileError(f"{path}: not an evaluate.py --json result of params (no {(missing or ['params_sha256'])[0]})")
+        if measured != digest:
+            raise FileError(f"{path}: measured other params (sha256 {measured[:12]}...), not those exported "
+                            f"({digest[:12]}...)")
+        figures.append({"file": str(path), **{k: result[k] for k in FIGURE_KEYS}, "envs": result.get("envs")})
+    return figures
+
+
+def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = (), figures: list[Path] = ()) -> dict:
     """Copy run ``which`` params (``last``, ``best`` or ``clear``) to ``out`` and write its config beside
     it; the record written. With ``ensemble``, params files of the same network (snapshots of the run),
     ``out`` is the stack of them all, run's first (jax_mario.learner.ensemble), and the record lists each with
-    the evaluation row beside it, if any. FileError when the run has no such params or a member
-    is another network."""
+    the evaluation row beside it, if any. With ``figures``, evaluate.py --json results of exactly these
+    params (:func:`read_figures`). FileError, with nothing written, when the run has no such params, a
+    member is another network or a figure is not of these params."""
     run_dir, out = Path(run_dir), Path(out)
     source = run_dir / rundir.PARAMS_FILES[which]
     if not source.exists():
@@ -59,11 +94,14 @@ def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = ()) -> d
     chosen = rundir.read_best(run_dir, which) if which != "last" else None
     steps = chosen["agent_steps"] if chosen else rundir.trained_so_far(run_dir)[0]
     record["model"] = {"run_dir": str(run_dir), "params": which, "agent_steps": steps, "chosen_by": chosen}
+    params = load_policy(source, None, config.dueling, ensemble)
+    if figures:
+        record["model"]["figures"] = read_figures(figures, params_digest(params))
     out.parent.mkdir(parents=True, exist_ok=True)
     if ensemble:
         from jax_mario.storage.checkpoint import save_params
 
-        save_params(out, load_policy(source, None, config.dueling, ensemble))
+        save_params(out, params)
         record["model"]["ensemble"] = [{"path": str(p), "chosen_by": _evaluation_row(Path(p))} for p in ensemble]
     else:
         shutil.copyfile(source, out)

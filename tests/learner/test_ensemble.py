@@ -148,6 +148,9 @@ def test_an_exported_ensemble_plays_as_the_same_members_listed(run, tmp_path, ca
     assert evaluate_main([str(run), "--ensemble", *members, *flags]) == 0
     listed = json.loads(capsys.readouterr().out)
     assert shipped["per_episode"] == listed["per_episode"] and listed["ensemble"] == members
+    # The members listed and the exported stack are the same params by their digest: a figure of the one
+    # is recorded beside the other (bin/export.py --figures).
+    assert shipped["params_sha256"] == listed["params_sha256"]
 
 
 def test_an_ensemble_of_a_runs_kept_clears_records_why_each_was_chosen(run, tmp_path, capsys):

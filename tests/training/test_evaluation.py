@@ -216,6 +216,35 @@ def test_an_exported_agent_plays_as_its_run_with_its_config_beside_it(learned, t
     assert (tmp_path / "clear.msgpack").read_bytes() == (learned / "clear.msgpack").read_bytes()
 
 
+def test_an_exported_agent_records_the_figures_of_its_own_params_only(learned, tmp_path, capsys):
+    """evaluate.py names the params it played (their sha256); export.py --figures keeps those results,
+    without their episodes, beside the params they measured, and refuses any other's, writing nothing."""
+    figures = {}
+    for which, sticky in (("best", "0"), ("best", "0.25"), ("last", "0")):
+        assert evaluate_main([str(learned), "--params", which, "--episodes", "2", "--epsilon", "0.3", "--seed", "5",
+                              "--sticky", sticky, "--json"]) == 0
+        figures[which, sticky] = tmp_path / f"{which}-{sticky}.json"
+        figures[which, sticky].write_text(capsys.readouterr().out)
+    out = tmp_path / "m" / "best.msgpack"
+    assert export_main([str(learned), "--params", "best", "--out", str(out), "--figures",
+                        str(figures["best", "0"]), str(figures["best", "0.25"])]) == 0
+    assert "with 2 figures" in capsys.readouterr().out
+    recorded = json.loads(out.with_suffix(".json").read_text())["model"]["figures"]
+    measured = json.loads(figures["best", "0.25"].read_text())
+    assert [f["sticky"] for f in recorded] == [0.0, 0.25] and "per_episode" not in recorded[1]
+    assert {k: recorded[1][k] for k in ("win_rate", "win_rate_ci", "episodes", "seed", "epsilon")} == \
+        {k: measured[k] for k in ("win_rate", "win_rate_ci", "episodes", "seed", "epsilon")}
+    other = tmp_path / "n" / "best.msgpack"
+    assert export_main([str(learned), "--params", "best", "--out", str(other), "--figures",
+                        str(figures["last", "0"])]) == 1
+    err = capsys.readouterr().err
+    assert "measured other params" in err and err.count("\n") == 1 and not other.parent.exists()
+    old = tmp_path / "old.json"  # a result from before evaluate.py named its params
+    old.write_text(json.dumps({k: v for k, v in measured.items() if k != "params_sha256"}))
+    assert export_main([str(learned), "--params", "best", "--out", str(other), "--figures", str(old)]) == 1
+    assert "no params_sha256" in capsys.readouterr().err and not other.parent.exists()
+
+
 def test_export_errors(tmp_path, capsys):
     d = tmp_path / "no-eval"
     assert train_main([*CORRIDOR, "--run-dir", str(d), "--total-steps", "40"]) == 0
