@@ -173,32 +173,8 @@ def test_a_run_with_sticky_training_resumes_as_one_that_never_stopped(tmp_path):
                                      "--checkpoint-every", "1000"], total=240)
 
 
-def test_frame_sticky_training_executes_the_drawn_delays_and_resumes_as_one_go(tmp_path):
-    """Two environments on Mario: the episodes under way at the last checkpoint hold each step's
-    chosen action packed with its delay (the replay keeps the choice), and the resumed run equals
-    the one that never stopped (a resume replays the packed steps)."""
-    import jax
-    from runs import resumed_equals_one_go
-
-    from jax_mario.learner.networks import FEATURES
-    from jax_mario.learner.updates import create_state
-    from jax_mario.replay.buffer import ReplayBuffer
-    from jax_mario.storage.checkpoint import load_checkpoint
-
-    flags = ["--train-sticky", "0.5", "--train-sticky-at", "frame", "--num-envs", "2", "--checkpoint-every",
-             "1000", "--epsilon-start", "1", "--epsilon-end", "1"]
-    resumed_equals_one_go(tmp_path, flags, total=160)
-    replay = ReplayBuffer(300, (4, 84, 84), 0)
-    loaded = load_checkpoint(tmp_path / "split", create_state(jax.random.key(0), 5, variant="ddqn", target_every=50,
-                                                              features=FEATURES["small"]), replay)
-    delayed, end = 0, loaded["progress"]["steps"] // 2  # 80 loops of 2 environments
-    for i, episode in enumerate(loaded["progress"]["envs"]):
-        codes = episode["actions"]
-        loops = range(end - len(codes), end)
-        chosen = [int(replay.action[2 * k + i]) for k in loops]  # 1-step returns: row 2k + i is loop k's env i
-        assert codes == [pack(a, int(delays(1, 2 * k, 2, 0.5, 4)[i]), 5) for a, k in zip(chosen, loops)]
-        delayed += sum(c >= 5 for c in codes)
-    assert delayed >= 3
+# Frame-sticky training's resume, with frontier restarts and its drawn delays checked, is a lever of
+# tests/starts/test_restarts.py::test_mario_resume_with_every_lever_equals_one_go.
 
 
 def test_the_corridor_refuses_frame_sticky_training(tmp_path, capsys):

@@ -10,6 +10,7 @@ from jax_mario.config import Config
 from jax_mario.envs.actors import ThreadActors, make_actors
 from jax_mario.envs.corridor import Corridor
 from jax_mario.envs.mario import make_env
+from jax_mario.envs.sticky import delays, unpack
 from jax_mario.starts.frontier import (
     Archive,
     FrontierRestarts,
@@ -311,11 +312,14 @@ def test_corridor_snapshot_round_trip():
 def test_mario_resume_with_every_lever_equals_one_go(tmp_path):
     """On the emulator, two environments, frontier restarts (returns from cached save states in
     one go, by replaying paths after the resume) drawn by difficulty, prioritized frame replay,
-    2-step returns and the dueling head: 200 + resume + 200 agent steps = 400 in one go."""
+    2-step returns, the dueling head and sticky training at the frame (the paths hold packed
+    delayed steps; the cached states the buttons a delay repeats): 200 + resume + 200 agent steps
+    = 400 in one go."""
     flags = ["--restarts", "frontier", "--restart-prob", "1.0", "--restart-cell", "16", "--restart-every", "4",
              "--restart-weights", "difficulty", "--restart-reach", "160",
              "--priority", "proportional", "--priority-beta-steps", "400", "--dueling", "--num-envs", "2",
-             "--replay", "frames", "--n-step", "2", "--train-every", "8", "--episodes", "100000"]
+             "--replay", "frames", "--n-step", "2", "--train-every", "8", "--episodes", "100000",
+             "--train-sticky", "0.25", "--train-sticky-at", "frame"]
     one = resumed_equals_one_go(tmp_path, flags)
     restarted = [r for r in one if r["restarted"] == "1"]
     # Every logged restarted episode ended, so each is one outcome at its start cell: won when
@@ -325,3 +329,10 @@ def test_mario_resume_with_every_lever_equals_one_go(tmp_path):
     won = [r for r in restarted if r["flag_get"] == "1" or int(r["max_x_pos"]) >= int(r["start_x_pos"]) + 160]
     assert sum(c["tried"] for c in cells) == len(restarted) > 0
     assert 0 < sum(c["won"] for c in cells) == len(won) < len(restarted)
+    # The episodes under way executed each step delayed by the frames its own draws say (seed 1, SMALL).
+    delayed = 0
+    for i, episode in enumerate(saved["progress"]["envs"]):
+        loops = range(200 - len(episode["actions"]), 200)  # 400 agent steps: 200 loops of 2 environments
+        assert [unpack(c, 5)[1] for c in episode["actions"]] == [int(delays(1, 2 * k, 2, 0.25, 4)[i]) for k in loops]
+        delayed += sum(c >= 5 for c in episode["actions"])
+    assert delayed >= 1
