@@ -174,6 +174,8 @@ class Config:
                                   "start (default: never)", type=int, bounds=POSITIVE_INT)
     eval_episodes: int = _opt(10, "evaluation during training: episodes at --eval-epsilon", bounds=POSITIVE_INT)
     eval_epsilon: float = _opt(0.02, "evaluation during training: exploration (the paper's: 0.02)", bounds=UNIT)
+    eval_sticky: float = _opt(0.0, "evaluation during training: its --eval-epsilon episodes under sticky actions "
+                              "(each frame)", bounds=Bounds(0, 1, high_open=True))
     keep_clears: bool = _opt(False, "evaluation during training: keep the params of every greedy clear")
     # -- the run ---------------------------------------------------------------------------------
     run_dir: str | None = _opt(None, "where to write the run (default runs/<variant>-<world>-<stage>-seed<seed>-"
@@ -199,6 +201,8 @@ class Config:
                  "backward starts from a demonstration: give --demo search too")
         _require("train_sticky_at", self.train_sticky_at == "step" or self.env == "mario",
                  "the corridor has no frames: give --train-sticky-at step")
+        _require("eval_sticky", self.eval_sticky == 0 or self.env == "mario",
+                 "the corridor has no sticky actions: drop --eval-sticky")
         _require("demo_anneal", self.demo_anneal == 0 or (self.demo != "none" and self.eval_every is not None),
                  "anneals from the first greedy clear of an evaluation: give --demo and --eval-every too")
 

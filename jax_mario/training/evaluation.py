@@ -6,7 +6,11 @@ Mario project keeps a model whenever its test episode reaches the flag. Here, at
 (epsilon 0: the deterministic emulator plays it the same way each time) and ``eval_episodes``
 at ``eval_epsilon`` (the paper's 0.02, section 5), on environments of their own: nothing of it
 enters the replay buffer or the training's counters, and its draws come from the run's seed and
-the step alone, so a resumed run writes the same rows as one that never stopped.
+the step alone, so a resumed run writes the same rows as one that never stopped. With
+``eval_sticky`` the epsilon episodes play under sticky actions (Machado et al. 2018: each frame
+repeats the previous frame's buttons with that probability), so that the rows, the best
+snapshot among them, follow how the agent plays off its path (Go-Explore tests every policy so);
+the greedy episode stays on the deterministic emulator, where a greedy clear is what it is.
 
 Each evaluation is a row of ``evaluations.csv`` (rundir.EVAL_COLUMNS) and TensorBoard scalars
 under ``eval/``. An evaluation that beats every earlier one (win rate, then mean max x_pos)
@@ -41,6 +45,7 @@ from jax_mario.training.build import make_environment
 # The streams of the evaluation draws: during training (with the step), and the fresh ones of a
 # chosen snapshot, which must not reuse the episodes that chose it.
 DURING_STREAM, FRESH_STREAM = 1, 2
+STICKY_STREAM = 5  # beside (seed, DURING_STREAM, step): the sticky episodes' draws, apart from the greedy one's
 MAX_SLOTS = 16  # environments played in lockstep: one forward pass serves them all
 SNAPSHOTS = "snapshots"  # --keep-clears: every greedy clear's params, beside best.msgpack and clear.msgpack
 
@@ -128,7 +133,9 @@ class Evaluation(NoEvaluation):
         self.last = state.get("last")  # the latest row, or None (the progress bar shows it)
         self.seconds = float(state.get("seconds", 0.0))  # all evaluations' wall seconds
         self.first_clear = state.get("first_clear")  # agent steps of the first greedy clear, or None
-        self.players = Players(config, min(config.eval_episodes + 1, MAX_SLOTS), apply_fn)
+        slots = min(config.eval_episodes + (not config.eval_sticky), MAX_SLOTS)
+        self.players = Players(config, slots, apply_fn, sticky=config.eval_sticky)
+        self.greedy = Players(config, 1, apply_fn) if config.eval_sticky else None  # its own, deterministic
         keep = self.rows if state else None  # a resumed run cuts the file back to its checkpoint's rows
         self.log = rundir.CsvLog(self.run_dir / "evaluations.csv", rundir.EVAL_COLUMNS, keep)
 
@@ -139,9 +146,14 @@ class Evaluation(NoEvaluation):
         """Play the greedy episode and the epsilon ones; log the row; keep the params if best; the row."""
         c = self.config
         start = time.perf_counter()
-        played = self.players.play(params, [0.0] + [c.eval_epsilon] * c.eval_episodes,
-                                   (c.seed, DURING_STREAM, agent_steps))
-        row = eval_row(agent_steps, episodes, wall, played[0], summarize(played[1:]), time.perf_counter() - start)
+        key = (c.seed, DURING_STREAM, agent_steps)
+        if self.greedy is None:
+            played = self.players.play(params, [0.0] + [c.eval_epsilon] * c.eval_episodes, key)
+            greedy, explored = played[0], played[1:]
+        else:
+            greedy = self.greedy.play(params, [0.0], key)[0]
+            explored = self.players.play(params, [c.eval_epsilon] * c.eval_episodes, (*key, STICKY_STREAM))
+        row = eval_row(agent_steps, episodes, wall, greedy, summarize(explored), time.perf_counter() - start)
         self.log.write(row)
         self.rows += 1
         self.seconds += row["eval_seconds"]
@@ -174,6 +186,8 @@ class Evaluation(NoEvaluation):
     def close(self) -> None:
         self.log.close()
         self.players.close()
+        if self.greedy is not None:
+            self.greedy.close()
 
 
 def make_evaluation(config: Config, run_dir: Path, apply_fn, state: dict | None = None):

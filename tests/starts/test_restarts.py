@@ -1,5 +1,6 @@
 """Frontier restarts: save states on the real emulator, the archive's draws, exact resume."""
 
+import csv
 import json
 
 import numpy as np
@@ -309,18 +310,26 @@ def test_corridor_snapshot_round_trip():
         assert a[1:] == b[1:]
 
 
+def untimed_eval(run_dir) -> list[dict]:
+    with open(run_dir / "evaluations.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k not in ("wall_seconds", "eval_seconds")} for r in csv.DictReader(f)]
+
+
 def test_mario_resume_with_every_lever_equals_one_go(tmp_path):
     """On the emulator, two environments, frontier restarts (returns from cached save states in
     one go, by replaying paths after the resume) drawn by difficulty, prioritized frame replay,
-    2-step returns, the dueling head and sticky training at the frame (the paths hold packed
-    delayed steps; the cached states the buttons a delay repeats): 200 + resume + 200 agent steps
-    = 400 in one go."""
+    2-step returns, the dueling head, sticky training at the frame (the paths hold packed
+    delayed steps; the cached states the buttons a delay repeats) and sticky evaluations: 200 +
+    resume + 200 agent steps = 400 in one go, the same episodes, params and evaluation rows."""
     flags = ["--restarts", "frontier", "--restart-prob", "1.0", "--restart-cell", "16", "--restart-every", "4",
              "--restart-weights", "difficulty", "--restart-reach", "160",
              "--priority", "proportional", "--priority-beta-steps", "400", "--dueling", "--num-envs", "2",
              "--replay", "frames", "--n-step", "2", "--train-every", "8", "--episodes", "100000",
-             "--train-sticky", "0.25", "--train-sticky-at", "frame"]
+             "--train-sticky", "0.25", "--train-sticky-at", "frame",
+             "--eval-every", "200", "--eval-episodes", "2", "--eval-sticky", "0.25"]
     one = resumed_equals_one_go(tmp_path, flags)
+    evaluated = [untimed_eval(tmp_path / d) for d in ("one", "split")]
+    assert evaluated[0] == evaluated[1] and len(evaluated[0]) == 2  # at 200 (before the split's stop) and 400
     restarted = [r for r in one if r["restarted"] == "1"]
     # Every logged restarted episode ended, so each is one outcome at its start cell: won when
     # it took the flag or got 160 px past the state it began from.

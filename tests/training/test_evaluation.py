@@ -325,3 +325,39 @@ def test_players_under_sticky_actions_are_seeded_by_the_episodes():
     finally:
         players.close()
     assert a == b
+
+
+def test_sticky_evaluation_during_training_plays_its_epsilon_episodes_under_sticky_actions(tmp_path):
+    """--eval-sticky: the row's epsilon episodes are sticky Players' episodes of the evaluated params on
+    their own stream, the greedy episode the deterministic emulator's; the same draws without sticky
+    actions play other episodes."""
+    from runs import train
+
+    d = tmp_path / "sticky-eval"
+    assert train(d, "--total-steps", "60", "--eval-every", "60", "--eval-episodes", "3", "--eval-sticky", "0.25",
+                 "--stall-steps", "30", "--checkpoint-every", "1000") == 0
+    with open(d / "evaluations.csv", newline="") as f:
+        (row,) = list(csv.DictReader(f))
+    config = rundir.read_config(d)
+    params = serialization.msgpack_restore((d / "params.msgpack").read_bytes())  # evaluated at the last step
+    key = (config.seed, evaluation.DURING_STREAM, 60)
+    sticky, plain = evaluation.Players(config, 3, sticky=0.25), evaluation.Players(config, 3)
+    try:
+        greedy = plain.play(params, [0.0], key)[0]
+        explored = sticky.play(params, [0.02] * 3, (*key, evaluation.STICKY_STREAM))
+        unstuck = plain.play(params, [0.02] * 3, (*key, evaluation.STICKY_STREAM))
+    finally:
+        sticky.close()
+        plain.close()
+    summary = evaluation.summarize(explored)
+    assert (int(row["greedy_flag"]), int(row["greedy_max_x"])) == (int(greedy["flag_get"]), greedy["max_x_pos"])
+    assert (float(row["win_rate"]), float(row["mean_max_x"])) == (summary["win_rate"], summary["mean_max_x_pos"])
+    assert explored != unstuck
+
+
+def test_the_corridor_refuses_a_sticky_evaluation(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        train_main([*CORRIDOR, "--eval-every", "100", "--eval-sticky", "0.25", "--run-dir", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.count("\n") == 1 and "--eval-sticky" in err
+    assert not (tmp_path / "x").exists()
