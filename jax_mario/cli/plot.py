@@ -17,13 +17,15 @@ from jax_mario.storage.files import FileError
 def plot_main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="plot.py", description="The paper's Figure 1 from runs (reward and win percentage "
                     "as moving averages over episodes, one line a variant), or a run's diagnostics.")
-    parser.add_argument("paths", nargs="+", metavar="RUN_DIR", help="run directories (a trace CSV for --trace)")
+    parser.add_argument("paths", nargs="+", metavar="RUN_DIR", help="run directories (a trace CSV for --trace; "
+                        "bin/evaluate.py --json results for --deaths of fresh episodes)")
     parser.add_argument("-o", "--output", default=None, help="image to write (.png, .pdf, .svg)")
     parser.add_argument("--window", type=int, default=None,
                         help="moving-average window in episodes (default 500 for Figure 1, 50 for --curves)")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--deaths", action="store_true", help="death map: where episodes end, over training, "
-                      "under a strip of the level (made once by a search on the emulator, then cached)")
+                      "under a strip of the level (made once by a search on the emulator, then cached); of "
+                      "evaluate.py JSONs: where their lost episodes stopped, a row each")
     mode.add_argument("--curves", action="store_true", help="loss, |TD error|, mean Q, epsilon, max x_pos "
                       "over agent steps")
     mode.add_argument("--trace", action="store_true", help="Q-values and actions along an episode, from "
@@ -42,11 +44,14 @@ def plot_main(argv: list[str] | None = None) -> int:
         parser.error(f"cannot write {output}: valid formats are .png, .pdf, .svg")
     if args.until is not None and (args.trace or args.until < 1):
         parser.error("--until must be >= 1 and reads run directories, not a --trace file")
-    if name not in ("figure1", "evals") and len(args.paths) != 1:
+    results = name == "deaths" and all(p.endswith(".json") for p in args.paths)
+    if name not in ("figure1", "evals") and len(args.paths) != 1 and not results:
         parser.error(f"--{name} takes one path")
 
     try:
-        if name == "figure1":
+        if results:
+            _loss_map([Path(p) for p in args.paths], output)
+        elif name == "figure1":
             from jax_mario.analysis.plot import figure1
 
             window = args.window or 500
@@ -69,6 +74,19 @@ def plot_main(argv: list[str] | None = None) -> int:
         return fail(str(e))
     print(f"wrote {output}")
     return 0
+
+
+def _loss_map(paths: list[Path], output: Path) -> None:
+    """The death map of evaluate.py results (jax_mario.analysis.loss_map), under their level's strip."""
+    from jax_mario.analysis.levelmap import cached_level_strip
+    from jax_mario.analysis.loss_map import loss_map, read_result
+
+    first = read_result(paths[0])  # a one-line FileError before the emulator draws the strip
+    log = (lambda m: print(m, file=sys.stderr))
+    strip = cached_level_strip(first["world"], first["stage"], paths[0].parent / ".level-cache", log)
+    for row in loss_map(paths, output, strip):
+        print(f"{row['label']}: lost {row['lost']} of {row['episodes']}; most lost at x_pos (32-px bins, "
+              f"episodes): {row['most_lost_at']}")
 
 
 def _diagnose(name: str, path: Path, output: Path, window: int | None, until: int | None = None) -> str | None:
