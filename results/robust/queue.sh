@@ -34,7 +34,18 @@ job robust-a-500k-seed0 $C2 ~/runs/robust-a/seed0-500k.json ~/runs/robust-a/seed
 #   --demo-anneal 100000 --augment-shift 4 --keep-clears --run-root ~/runs/robust-b --no-progress --json
 # robust-c: robust-a's recipe with the demonstration annealed away after the first greedy clear (share and margin to
 # 0 over 100k agent steps), no shift: the anneal alone against robust-a, same seed and budget.
-job robust-c-500k-seed0 $C2 ~/runs/robust-c/seed0-500k.json ~/runs/robust-c/seed0.log \
-  bin/bench.py learn --preset demo --seeds 0 --total-steps 500000 --train-sticky 0.25 --backward-noise 8 \
-  --demo-anneal 100000 --keep-clears --run-root ~/runs/robust-c --no-progress --json
+# 2026-12-21 21:5x: robust-c stopped at ~150k: over 95k-150k (after the anneal, which ran 25k-125k) it won 0 of 120
+# in-run episodes with no greedy clear, robust-a 15 and 9 at the same steps: the demonstration's removal collapsed the
+# policy (a negative lead). Kept in ~/runs/robust-c (checkpointed), not resumed:
+# job robust-c-500k-seed0 $C2 ~/runs/robust-c/seed0-500k.json ~/runs/robust-c/seed0.log \
+#   bin/bench.py learn --preset demo --seeds 0 --total-steps 500000 --train-sticky 0.25 --backward-noise 8 \
+#   --demo-anneal 100000 --keep-clears --run-root ~/runs/robust-c --no-progress --json
+# Pure RL (the flag preset, as flag-eval-seed0: 300k, then continued to 500k and 1M, beta pinned to 300k) trained
+# under the evaluations' own sticky actions (Machado et al.: every frame, p = 0.25; --train-sticky-at frame).
+C3=~/runs/code-105b148  # a detached worktree of 105b148 (sticky training at the frame)
+for T in 300000 500000 1000000; do
+  job flag-fsticky-$T-seed0 $C3 ~/runs/flag-fsticky/seed0-$T.json ~/runs/flag-fsticky/seed0.log \
+    bin/bench.py learn --preset flag --seeds 0 --total-steps $T --train-sticky 0.25 --train-sticky-at frame \
+    --keep-clears --run-root ~/runs/flag-fsticky --no-progress --json
+done
 echo "queue: all done"
