@@ -10,6 +10,7 @@ import textwrap
 from pathlib import Path
 
 from jax_mario.analysis.curves import band
+from jax_mario.analysis.figures import pyplot
 from jax_mario.config import Config
 from jax_mario.presets import apply_preset
 from jax_mario.storage.rundir import read_config, read_preset
@@ -41,10 +42,7 @@ def plot_groups(curves: dict, out: Path, window: int, resamples: int = 10_000, s
                 settings: str = "") -> None:
     """Figure 1 with a confidence band per group (``curves``: name -> run_curves of each run) into
     ``out``, captioned with the ``settings`` the runs share."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
     for name, runs in sorted(curves.items()):

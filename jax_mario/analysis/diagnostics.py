@@ -16,16 +16,8 @@ import numpy as np
 
 from jax_mario.analysis.curves import trailing_mean
 from jax_mario.analysis.episode_stats import restarted_mask
+from jax_mario.analysis.figures import pyplot
 from jax_mario.storage.rundir import read_config, read_episodes
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: int = 20,
@@ -38,7 +30,7 @@ def death_map(run_dir: Path, out: Path, strip: np.ndarray | None = None, bins: i
     (frontier restarts) are drawn apart in light grey and counted in ``restarted_episodes``
     and ``restarted_flags``, since where they end says little about playing from the start.
     """
-    plt = _pyplot()
+    plt = pyplot()
     ep = read_episodes(run_dir, until)
     all_end_x, restarted = np.asarray(ep["end_x_pos"]), restarted_mask(ep)
     all_flag = np.asarray(ep["flag_get"], bool)
@@ -84,7 +76,7 @@ def training_curves(run_dir: Path, out: Path, window: int = 50, until: int | Non
 
     Returns each panel's column and the last point of its moving average (NaN for a column with
     no finite value, such as the loss before the first update)."""
-    plt = _pyplot()
+    plt = pyplot()
     ep = read_episodes(run_dir, until)
     steps = np.asarray(ep["agent_steps"])
     panels = (("mean_loss", "Huber loss"), ("mean_abs_td", "mean |TD error|"), ("mean_q", "mean Q(s, a)"),
@@ -110,7 +102,7 @@ def training_curves(run_dir: Path, out: Path, window: int = 50, until: int | Non
 
 def policy_trace(trace_csv: Path, out: Path) -> dict:
     """Q-values of every action along the first episode of a trace, and the actions taken."""
-    plt = _pyplot()
+    plt = pyplot()
     with open(trace_csv, newline="") as f:
         rows = list(csv.DictReader(f))
     names = [c[2:] for c in rows[0] if c.startswith("q_")]

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jax_mario.analysis.figures import pyplot
 from jax_mario.storage.files import FileError
 
 BIN = 32  # pixels of level a bar covers: two blocks
@@ -48,10 +49,7 @@ def loss_counts(results: list[dict], width: int) -> tuple[np.ndarray, np.ndarray
 def loss_map(paths: list[Path], out: Path, strip: np.ndarray | None = None) -> list[dict]:
     """Draw the results' lost episodes under the level ``strip`` (if any) to ``out``; per result, its
     label, lost count and the five bins that lost the most (bin's left x_pos, episodes)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     results = [read_result(p) for p in paths]
     width = max([strip.shape[1] if strip is not None else 0] + [max(r["lost_x"], default=0) + BIN for r in results])

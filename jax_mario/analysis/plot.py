@@ -19,6 +19,7 @@ import numpy as np
 
 from jax_mario.analysis.curves import band, trailing_mean
 from jax_mario.analysis.episode_stats import from_start, restarted_mask
+from jax_mario.analysis.figures import pyplot
 from jax_mario.storage.rundir import read_config, read_episodes, read_evaluations
 
 
@@ -29,10 +30,7 @@ def figure1(run_dirs: list[Path], out: Path, window: int = 500, until: int | Non
     ``reward`` and ``win_percent`` curves, and ``restarted_left_out``, the restarted
     episodes of all its runs that were not counted.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     groups: dict[str, list[dict]] = defaultdict(list)
     left_out: dict[str, int] = defaultdict(int)
@@ -80,10 +78,7 @@ def evaluation_curves(run_dirs: list[Path], out: Path, resamples: int = 10_000, 
     per variant, several runs as their mean with a 95 % bootstrap band (curves.band). Beside
     it the paper's DDQN figure, about 50 % wins at epsilon 0.02 after 10,000 episodes (section 5).
     Returns per variant: runs, agent steps, the mean curves and the greedy clears."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
 
     groups: dict[str, list] = defaultdict(list)

@@ -94,7 +94,8 @@ def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = (), figu
     chosen = rundir.read_best(run_dir, which) if which != "last" else None
     steps = chosen["agent_steps"] if chosen else rundir.trained_so_far(run_dir)[0]
     record["model"] = {"run_dir": str(run_dir), "params": which, "agent_steps": steps, "chosen_by": chosen}
-    params = load_policy(source, None, config.dueling, ensemble)
+    # A plain export copies the file's bytes; only a stack to write or figures to check need the params.
+    params = load_policy(source, None, config.dueling, ensemble) if ensemble or figures else None
     if figures:
         record["model"]["figures"] = read_figures(figures, params_digest(params))
     out.parent.mkdir(parents=True, exist_ok=True)
