@@ -38,7 +38,13 @@ a failure weighs on the cells up to ``reach`` pixels before it; the 1 keeps ever
 drawable, so the rest of the level stays in the buffer.
 
 A cell keeps the first state that reached it and then survived ``every`` more agent steps
-(a state already falling into a pit is not worth returning to). It is stored as the
+(a state already falling into a pit is not worth returning to). With ``refresh`` = q > 0, a
+later save point in an archived cell replaces the cell's state, once it too has survived,
+with probability q: the cell then holds a recent state of the policy's own, not the one an
+early policy first reached it in, so the restarts before a wall follow the ways the policy
+now arrives there (Kakade & Langford 2002: a restart distribution should cover the states the
+policy visits; Go-Explore also replaces a cell's state, by a better trajectory to it). Each
+replacement is a new version of the cell, so a save state is never mistaken for another. It is stored as the
 action path from the level start: the emulator is deterministic, so replaying the path
 returns to the state exactly, in any process, and the path is plain JSON for checkpoints.
 The actors cache each cell's native save state (``MarioEnv.snapshot``), so a return costs
@@ -96,6 +102,7 @@ class Cell:
     seen: int = 0
     tried: int = 0
     won: int = 0
+    version: int = 0  # replacements of its state (refresh): part of its save state's key
 
 
 @dataclass
@@ -103,6 +110,7 @@ class Stream:
     """One environment's bookkeeping: how its episode began and the save state it has on offer."""
 
     start_cell: int | None = None  # the archived cell this episode began from, None for the level start
+    start_x: int | None = None  # that state's x_pos (a refresh may replace the cell's meanwhile)
     start_path: list = field(default_factory=list)  # actions from the level start to the episode's start
     pending: list | None = None  # [cell, agent steps into the episode, x_pos]: committed if it survives
     max_x: int = 0  # the furthest x_pos of the episode under way
@@ -135,16 +143,31 @@ class Archive:
         if cell not in self.cells:
             self.cells[cell] = Cell(list(path), int(x_pos))
 
+    def replace(self, cell: int, path: list, x_pos: int) -> None:
+        """An archived cell's state replaced by a later one (a refresh): a new version, the counts kept."""
+        c = self.cells[cell]
+        c.path, c.x_pos, c.version = list(path), int(x_pos), c.version + 1
+
+    def key(self, cell: int, version: int | None = None):
+        """The actors' key of ``cell``'s save state at ``version`` (default: its current one)."""
+        version = self.cells[cell].version if version is None else version
+        return cell if version == 0 else (cell, version)
+
+    def offer_key(self, cell: int):
+        """The key a state offered for ``cell`` is saved under: its next version."""
+        return self.key(cell, self.cells[cell].version + 1) if cell in self.cells else cell
+
     def see(self, cell: int) -> None:
         if cell in self.cells:
             self.cells[cell].seen += 1
 
-    def outcome(self, cell: int, max_x: int, flag: bool) -> None:
+    def outcome(self, cell: int, max_x: int, flag: bool, start_x: int | None = None) -> None:
         """Count an ended episode that started from ``cell``: won if it took the flag or got
-        the archive's ``reach`` pixels past the cell's state."""
+        the archive's ``reach`` pixels past the state it began from (x_pos ``start_x``; the cell's
+        state's when None, as in checkpoints from before the refresh)."""
         c = self.cells[cell]
         c.tried += 1
-        c.won += int(flag or max_x >= c.x_pos + self.reach)
+        c.won += int(flag or max_x >= (c.x_pos if start_x is None else start_x) + self.reach)
 
     def fail(self, max_x: int, flag: bool) -> None:
         """Count an ended from-start episode: decay every failure, then add one at the cell of
@@ -189,14 +212,16 @@ class FrontierRestarts(LevelStart):
     """The archive, the per-environment save points and the draw of each episode's start."""
 
     def __init__(self, num_envs: int, prob: float, cell_width: int, every: int, seed: int,
-                 weights: str = "count", reach: int = 256):
+                 weights: str = "count", reach: int = 256, refresh: float = 0.0):
         if not 0 <= prob <= 1:
             raise ValueError(f"invalid restart probability {prob}: must be in [0, 1]")
         if every < 1:
             raise ValueError(f"invalid save-point interval {every}: must be >= 1")
         if reach < 1:
             raise ValueError(f"invalid reach {reach}: must be >= 1")
-        self.prob, self.every = prob, every
+        if not 0 <= refresh <= 1:
+            raise ValueError(f"invalid refresh probability {refresh}: must be in [0, 1]")
+        self.prob, self.every, self.refresh = prob, every, refresh
         self.archive = Archive(cell_width, weights, reach)
         self.streams = [Stream() for _ in range(num_envs)]
         # Its own generator, from the run's seed: the starts do not disturb any other draw.
@@ -213,10 +238,10 @@ class FrontierRestarts(LevelStart):
         s.max_x = max(s.max_x, int(x_pos))
         if ended:
             if s.pending is not None:  # it did not survive long enough (or the episode was cut)
-                actors.forget(i, s.pending[0])
+                actors.forget(i, self.archive.offer_key(s.pending[0]))
                 s.pending = None
             if s.start_cell is not None:
-                self.archive.outcome(s.start_cell, s.max_x, flag)
+                self.archive.outcome(s.start_cell, s.max_x, flag, s.start_x)
             else:
                 self.archive.fail(s.max_x, flag)
             return
@@ -225,12 +250,21 @@ class FrontierRestarts(LevelStart):
             return
         if s.pending is not None:
             cell, steps, x = s.pending
-            self.archive.add(cell, s.start_path + list(actions[:steps]), x)
+            path = s.start_path + list(actions[:steps])
+            if cell in self.archive:  # a refresh: the replaced state is no cell's now
+                old = self.archive.key(cell)
+                self.archive.replace(cell, path, x)
+                actors.forget(i, old)
+            else:
+                self.archive.add(cell, path, x)
             s.pending = None
         cell = self.archive.cell_of(x_pos)
         self.archive.see(cell)
-        if cell not in self.archive and cell not in self._pending_cells():
-            actors.save(i, cell)
+        if cell in self._pending_cells():
+            return
+        # The refresh's draw only where it applies, so runs without it keep their stream of draws.
+        if cell not in self.archive or (self.refresh > 0 and self.rng.random() < self.refresh):
+            actors.save(i, self.archive.offer_key(cell))
             s.pending = [cell, t, int(x_pos)]
 
     def start(self, actors, i: int):
@@ -238,11 +272,12 @@ class FrontierRestarts(LevelStart):
         restart = self.rng.random() < self.prob  # drawn at every episode end, so the stream of draws is fixed
         s.max_x = 0
         if not restart or not len(self.archive):
-            s.start_cell, s.start_path = None, []
+            s.start_cell, s.start_path, s.start_x = None, [], None
             return None
         cell = self.archive.choose(self.rng)
-        s.start_cell, s.start_path = cell, list(self.archive.cells[cell].path)
-        return actors.restore(i, cell, s.start_path)
+        c = self.archive.cells[cell]
+        s.start_cell, s.start_path, s.start_x = cell, list(c.path), c.x_pos
+        return actors.restore(i, self.archive.key(cell), s.start_path)
 
     def path(self, i: int) -> list:
         return list(self.streams[i].start_path)

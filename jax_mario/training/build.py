@@ -109,7 +109,8 @@ def make_starts(config: Config, demo: Demo | None = None, num_actions: int = 5):
         from jax_mario.starts.frontier import FrontierRestarts
 
         return FrontierRestarts(config.num_envs, config.restart_prob, config.restart_cell, config.restart_every,
-                                config.seed, config.restart_weights, config.restart_reach)
+                                config.seed, config.restart_weights, config.restart_reach,
+                                config.restart_refresh)
     return LevelStart()
 
 

@@ -66,11 +66,12 @@ def test_a_bad_weight_name_lists_the_failures_too():
         Archive(10, "deaths")
 
 
-def test_resume_with_failure_weights_equals_one_go(tmp_path):
-    """Two corridor environments, restarts drawn by failures: 200 + resume + 200 agent steps = 400
-    in one go, and the checkpoint's failures are those of the logged from-start episodes."""
+def test_resume_with_failure_weights_and_refreshed_cells_equals_one_go(tmp_path):
+    """Two corridor environments, restarts drawn by failures from cells refreshed half the time:
+    200 + resume + 200 agent steps = 400 in one go, the checkpoint's failures are those of the
+    logged from-start episodes, and cells were refreshed."""
     flags = [*CORRIDOR, "--restart-weights", "failures", "--restart-reach", "3", "--num-envs", "2",
-             "--episodes", "100000"]
+             "--restart-refresh", "0.5", "--episodes", "100000"]
     one = resumed_equals_one_go(tmp_path, flags)
     expected: dict[int, float] = {}
     for r in (r for r in one if r["restarted"] == "0"):
@@ -81,3 +82,4 @@ def test_resume_with_failure_weights_equals_one_go(tmp_path):
     failures = {int(j): f for j, f in saved["progress"]["restarts"]["archive"]["failures"]}
     assert len(expected) > 1 and failures.keys() == expected.keys()
     np.testing.assert_allclose([failures[j] for j in sorted(expected)], [expected[j] for j in sorted(expected)])
+    assert max(c["version"] for _, c in saved["progress"]["restarts"]["archive"]["cells"]) > 0

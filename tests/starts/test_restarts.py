@@ -317,12 +317,13 @@ def untimed_eval(run_dir) -> list[dict]:
 
 def test_mario_resume_with_every_lever_equals_one_go(tmp_path):
     """On the emulator, two environments, frontier restarts (returns from cached save states in
-    one go, by replaying paths after the resume) drawn by difficulty, prioritized frame replay,
+    one go, by replaying paths after the resume) drawn by difficulty from cells refreshed half the
+    time, prioritized frame replay,
     2-step returns, the dueling head, sticky training at the frame (the paths hold packed
     delayed steps; the cached states the buttons a delay repeats) and sticky evaluations: 200 +
     resume + 200 agent steps = 400 in one go, the same episodes, params and evaluation rows."""
     flags = ["--restarts", "frontier", "--restart-prob", "1.0", "--restart-cell", "16", "--restart-every", "4",
-             "--restart-weights", "difficulty", "--restart-reach", "160",
+             "--restart-weights", "difficulty", "--restart-reach", "160", "--restart-refresh", "0.5",
              "--priority", "proportional", "--priority-beta-steps", "400", "--dueling", "--num-envs", "2",
              "--replay", "frames", "--n-step", "2", "--train-every", "8", "--episodes", "100000",
              "--train-sticky", "0.25", "--train-sticky-at", "frame",
@@ -338,6 +339,7 @@ def test_mario_resume_with_every_lever_equals_one_go(tmp_path):
     won = [r for r in restarted if r["flag_get"] == "1" or int(r["max_x_pos"]) >= int(r["start_x_pos"]) + 160]
     assert sum(c["tried"] for c in cells) == len(restarted) > 0
     assert 0 < sum(c["won"] for c in cells) == len(won) < len(restarted)
+    assert max(c["version"] for c in cells) > 0
     # The episodes under way executed each step delayed by the frames its own draws say (seed 1, SMALL).
     delayed = 0
     for i, episode in enumerate(saved["progress"]["envs"]):
