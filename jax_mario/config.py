@@ -139,8 +139,8 @@ class Config:
                                 RESTART_WEIGHTS)
     restart_reach: int = _opt(256, "frontier: x_pos pixels a difficulty success needs, a failure weighs back over",
                               bounds=POSITIVE_INT)
-    restart_refresh: float = _opt(0.0, "frontier: probability that a save point in an archived cell replaces its "
-                                  "state (0: a cell keeps the first state that reached it)", bounds=UNIT)
+    restart_refresh: float = _opt(0.0, "frontier: chance that a save point in an archived cell replaces its state "
+                                  "(0: keep the first)", bounds=UNIT)
     # -- a demonstration (Go-Explore's second phase, DQfD): off by default ------------------------
     demo: str = _opt("none", "none, or search: a beam search's path to the flag, replayed in every batch", DEMOS)
     demo_share: float = _opt(0.25, "with --demo: the share of every batch drawn from the demonstration",
