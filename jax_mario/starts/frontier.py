@@ -44,9 +44,11 @@ with probability q: the cell then holds a recent state of the policy's own, not 
 early policy first reached it in, so the restarts before a wall follow the ways the policy
 now arrives there (Kakade & Langford 2002: a restart distribution should cover the states the
 policy visits; Go-Explore also replaces a cell's state, by a better trajectory to it). Each
-replacement is a new version of the cell, so a save state is never mistaken for another. It is stored as the
-action path from the level start: the emulator is deterministic, so replaying the path
-returns to the state exactly, in any process, and the path is plain JSON for checkpoints.
+replacement is a new version of the cell, so a save state is never mistaken for another.
+
+A cell's state is stored as the action path from the level start: the emulator is
+deterministic, so replaying the path returns to the state exactly, in any process, and the
+path is plain JSON for checkpoints.
 The actors cache each cell's native save state (``MarioEnv.snapshot``), so a return costs
 one ``load_state`` (about 30 us); after a resume the cache is empty and the first return to
 a cell replays its path. Both ways give the same state, so a resumed run stays exact.

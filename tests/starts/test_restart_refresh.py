@@ -62,7 +62,7 @@ def test_a_cell_on_offer_in_one_stream_is_not_offered_in_another():
     assert actors.calls == [("save", 0, 1), ("save", 0, (1, 1))]
 
 
-def _save_point_draws(refresh: float, visits: int) -> tuple[int, list, dict]:
+def _save_point_draws(refresh: float, visits: int) -> tuple[int, dict, list]:
     """Over ``visits`` save points in one archived cell: the refreshes offered, the generator's state
     after them, and the 40 starts drawn next."""
     r, actors = FrontierRestarts(1, prob=0.5, cell_width=1000, every=1, seed=7, refresh=refresh), Recorder()

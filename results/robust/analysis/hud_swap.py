@@ -5,6 +5,7 @@ import sys, json
 from pathlib import Path
 import numpy as np
 from jax_mario.cli.common import params_source
+from jax_mario.playback.perturbation import greedy_path
 from jax_mario.storage.shipped import load_policy
 from jax_mario.training.build import num_actions
 from jax_mario.training.evaluation import Players
@@ -14,15 +15,10 @@ config, params_path, dueling = params_source(src, None)
 params = load_policy(params_path, num_actions(config), dueling)
 players = Players(config, 1)
 env, q = players.envs[0], players.q_fn
-obs, info = env.reset(); obses, xs = [], []
-while True:
-    obses.append(obs); xs.append(info['x_pos'])
-    a = int(np.asarray(q(params, obs[None])).argmax())
-    obs, r, te, tr, info = env.step(a)
-    if te or tr: break
-O = np.stack(obses)
+starts, _, row = greedy_path(env, q, params)  # the greedy episode's save state before each step
+O = np.stack([env.restore(start.snapshot)[0] for start in starts])
 greedy = np.asarray(q(params, O)).argmax(-1)
-out = {"source": str(src), "rows": rows, "steps": len(O), "flag": bool(info['flag_get']), "max_x": int(max(xs))}
+out = {"source": str(src), "rows": rows, "steps": len(O), "flag": row["flag_get"], "max_x": row["max_x_pos"]}
 for lag in lags:
     n = len(O) - lag
     A = O[:n].copy(); A[:, :, :rows, :] = O[lag:lag + n, :, :rows, :]

@@ -4,6 +4,7 @@ import sys, json, collections
 from pathlib import Path
 import numpy as np
 from jax_mario.cli.common import params_source
+from jax_mario.playback.perturbation import greedy_path
 from jax_mario.storage.shipped import load_policy
 from jax_mario.training.build import num_actions
 from jax_mario.training.evaluation import Players
@@ -18,19 +19,14 @@ def run(obs, info):
     while True:
         obs, r, te, tr, info = env.step(act(obs)); statuses.append(info['status'])
         if te or tr: return info, statuses
-obs, info = env.reset(); snaps = []; gs = [info['status']]
-path = []
-while True:
-    snaps.append((env.snapshot(), obs, info)); a = act(obs); path.append(a)
-    obs, r, te, tr, info = env.step(a); gs.append(info['status'])
-    if te or tr: break
-print('greedy', info['flag_get'], info['x_pos'], 'status changes', [(i, s) for i, s in enumerate(gs) if i == 0 or gs[i-1] != s])
+starts, path, row = greedy_path(env, q, params)  # the greedy episode's save state before each step
+gs = [env.restore(start.snapshot)[1]['status'] for start in starts]
+print('greedy', row['flag_get'], row['max_x_pos'], 'status changes', [(i, s) for i, s in enumerate(gs) if i == 0 or gs[i-1] != s])
 rows = []
 for k in range(0, min(upto, len(path)), every):
     for a in range(players.num_actions):
         if a == path[k]: continue
-        snap, o, inf = snaps[k]
-        env.restore(snap)
+        env.restore(starts[k].snapshot)
         o2, r, te, tr, i2 = env.step(a)
         if te or tr: rows.append((k, a, bool(i2['flag_get']), i2['x_pos'], i2['status'], i2['status'])); continue
         end, st = run(o2, i2)
