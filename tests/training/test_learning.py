@@ -8,9 +8,12 @@ runs with prioritized replay one per 4, 201 updates).
 
 Every test first checks that the untrained greedy policy takes the bait, so that only learning
 can pass it: at seed 0 the untrained network already walks right (both sizes), and a test there
-could not fail. Seed 2 with the small network (`--network small`): every run here learned on
-seeds 2 and 5, and the plain variants and prioritized replay on each of seeds 0-5, ~7 s a run;
-the paper's CNN learns it too, seed 1 (ddqn and dqn learned on seeds 1 and 3), ~35 s.
+could not fail. Seed 5 with the small network (`--network small`): on the family-23 EPYC every run
+here learned on seeds 2 and 5, and the plain variants and prioritized replay on each of seeds 0-5,
+~7 s a run; on a family-26 EPYC (AVX-512) DQN at seed 2 ended greedy at 0 while seeds 1, 3, 5 and 7
+learned with every variant. XLA's CPU code differs between processors, so a seed fixes a run on one
+CPU, and a learning test needs a seed that learns on each. The paper's CNN learns it too, seed 1
+(ddqn and dqn learned on seeds 1 and 3), ~35 s.
 
 Paths proven equal to one of these elsewhere do not get a run of their own: K updates in one
 scanned call equal K sequential ones (test_learner.py::test_update_many_equals_sequential_updates),
@@ -36,7 +39,7 @@ PRIORITIZED = {"priority": "proportional", "train_every": 4}
 def corridor_config(variant, run_dir) -> Config:
     return Config(env="corridor", variant=variant, total_steps=STEPS, buffer_size=5000, learning_starts=200,
                   target_every=50, train_every=2, epsilon_schedule="linear", epsilon_steps=STEPS // 2, epsilon_end=0.05,
-                  seed=2, network="small", run_dir=str(run_dir), checkpoint_every=10**6)
+                  seed=5, network="small", run_dir=str(run_dir), checkpoint_every=10**6)
 
 
 def greedy_return(config: Config, params) -> float:
