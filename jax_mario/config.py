@@ -121,6 +121,8 @@ class Config:
                         NETWORKS)
     augment_shift: int = _opt(0, "DrQ's random shift of every batch: pad by this many pixels, crop back (0 off; "
                               "DrQ: 4)", bounds=NON_NEGATIVE)
+    target_epsilon: float = _opt(0.0, "bootstrap on the epsilon-greedy policy's value at this epsilon (Expected Sarsa; "
+                                 "0: the max)", bounds=Bounds(0, 1, high_open=True))
     priority: str = _opt("none", "replay sampling: none (uniform) or proportional (Schaul et al. 2016)", PRIORITIES)
     priority_alpha: float = _opt(0.6, "prioritized replay: how much |TD error| shapes sampling (0: uniform)",
                                  bounds=NON_NEGATIVE)

@@ -49,16 +49,24 @@ class LearnerState(train_state.TrainState):
     margin_weight: float = struct.field(pytree_node=False, default=0.0)
     shift: int = struct.field(pytree_node=False, default=0)  # DrQ's random-shift pad in pixels; 0 off
     shift_seed: int = struct.field(pytree_node=False, default=0)
+    target_epsilon: float = struct.field(pytree_node=False, default=0.0)  # Expected Sarsa's epsilon; 0: the max
 
 
-def bootstrap_target(next_q_online, next_q_target, reward, done, gamma, double: bool):
-    """y = r + gamma (1 - done) next_q_target[a*], a* = argmax of next_q_online if double else next_q_target.
+def bootstrap_target(next_q_online, next_q_target, reward, done, gamma, double: bool, epsilon: float = 0.0):
+    """y = r + gamma (1 - done) V(s'), V(s') = next_q_target[a*], a* = argmax of next_q_online if double
+    else next_q_target.
 
     Shapes (B, A), (B, A), (B,), (B,). With both Q arrays from the online params this
-    is the paper's Algorithm 1, line 10.
+    is the paper's Algorithm 1, line 10. With ``epsilon`` > 0, V(s') is the value of the
+    epsilon-greedy policy around a*, as Expected Sarsa's target (van Seijen et al. 2009):
+    V(s') = (1 - epsilon) next_q_target[a*] + epsilon mean_a next_q_target[a]. It learns the values of
+    the policy that is played (an evaluation at epsilon 0.02), which pay for states where a random
+    action is fatal, where Q-learning's max does not: Sutton & Barto's cliff walk (Example 6.6).
     """
     a_star = jnp.argmax(next_q_online if double else next_q_target, axis=-1)
     next_value = jnp.take_along_axis(next_q_target, a_star[:, None], axis=-1)[:, 0]
+    if epsilon:  # a Python float: the paper's target is traced unchanged at 0
+        next_value = (1.0 - epsilon) * next_value + epsilon * jnp.mean(next_q_target, axis=-1)
     return reward + gamma * (1.0 - done) * next_value
 
 
@@ -99,6 +107,7 @@ def create_state(
     features: tuple = NATURE,
     shift: int = 0,
     shift_seed: int = 0,
+    target_epsilon: float = 0.0,
 ) -> LearnerState:
     """A fresh learner: He-initialised params from ``key``, target params equal to them, Adam.
 
@@ -106,6 +115,7 @@ def create_state(
     the network's sizes (the Nature CNN's by default, jax_mario.learner.networks.FEATURES).
     ``margin_weight`` > 0 adds :func:`large_margin_loss` on demonstration samples (DQfD). ``shift`` > 0
     trains on DrQ's random shifts of every batch (:func:`augmented`), drawn from ``shift_seed``.
+    ``target_epsilon`` > 0 bootstraps on the epsilon-greedy policy's value (:func:`bootstrap_target`).
     """
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}: valid choices are {', '.join(map(repr, VARIANTS))}")
@@ -123,6 +133,7 @@ def create_state(
         margin_weight=margin_weight,
         shift=shift,
         shift_seed=shift_seed,
+        target_epsilon=target_epsilon,
     )
 
 
@@ -134,7 +145,8 @@ def td_targets(state: LearnerState, batch: Batch) -> jax.Array:
     double = state.variant == "ddqn"
     next_q_online = state.apply_fn(online, batch.next_obs) if double else next_q_target
     gamma = state.gamma ** batch.horizon
-    y = bootstrap_target(next_q_online, next_q_target, batch.reward, batch.done, gamma, double)
+    y = bootstrap_target(next_q_online, next_q_target, batch.reward, batch.done, gamma, double,
+                         state.target_epsilon)
     return jax.lax.stop_gradient(y)
 
 

@@ -34,7 +34,8 @@ def make_learner(config: Config, key, num_actions: int):
     return create_state(key, num_actions, config.variant, config.lr, config.gamma, config.target_every,
                         config.huber_delta, dueling=config.dueling, margin=config.demo_margin,
                         margin_weight=config.demo_margin_weight if config.demo != "none" else 0.0,
-                        features=FEATURES[config.network], shift=config.augment_shift, shift_seed=config.seed)
+                        features=FEATURES[config.network], shift=config.augment_shift, shift_seed=config.seed,
+                        target_epsilon=config.target_epsilon)
 
 
 def agent_keys(config: Config):

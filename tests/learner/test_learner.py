@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import rlax
+from td_cases import random_td_case
 
 from jax_mario.learner.networks import FEATURES, QNetwork, init_params, num_params
 from jax_mario.learner.updates import bootstrap_target, create_state, huber, update
@@ -88,14 +89,8 @@ def test_algorithm_1_bootstraps_from_the_online_network():
 
 
 def test_bootstrap_target_against_rlax():
-    k = jax.random.split(jax.random.key(3), 6)
-    B, A = 64, 5
-    q_tm1 = jax.random.normal(k[0], (B, A))
-    action = jax.random.randint(k[1], (B,), 0, A)
-    reward = jax.random.normal(k[2], (B,))
-    done = (jax.random.uniform(k[3], (B,)) < 0.2).astype(jnp.float32)
-    q_online, q_target = jax.random.normal(k[4], (B, A)), jax.random.normal(k[5], (B, A))
-    q_taken = q_tm1[jnp.arange(B), action]
+    q_tm1, action, reward, done, q_online, q_target = random_td_case(3)
+    q_taken = q_tm1[jnp.arange(len(action)), action]
     discount = 0.9 * (1.0 - done)
 
     td = jax.vmap(rlax.q_learning)(q_tm1, action, reward, discount, q_target)
