@@ -16,14 +16,42 @@ job() {  # job NAME CODE_DIR JSON LOG COMMAND...
   if [ $rc -eq 0 ] && [ -s "$json.part" ]; then mv "$json.part" "$json"; echo "$(date -u +%FT%H:%M) $name: done"; return 0; fi
   echo "$(date -u +%FT%H:%M) $name: stopped rc=$rc"; exit 1
 }
-# 2026-12-24: the VM of 2026-12-22 and its ~/runs were lost (flag-refresh-seed0 at 106,120, flag-fsticky-seed0's
-# 500k checkpoint and params). flag-refresh-seed0 again from 0 on a new VM, at aae3479 (5668096's code; only a
-# config comment and a frontier.py docstring differ): flag-eval-seed0's command plus --restart-refresh 0.1,
-# 300k then 500k (beta pinned to 300k, as flag-eval-seed0's continuation).
+# The rule written before a run's 300k figures (results/robust/COMMANDS.md, 2026-12-24T11:25): on to 500k with a
+# greedy clear by 300k, or a mean of `mean_max_x` over the 250k-300k evaluations of at least flag-eval-seed0's 1,738.
+goes_on() {  # goes_on EVALUATIONS_CSV
+  "$PY" - "$1" <<'PY'
+import csv, sys
+rows = [r for r in csv.DictReader(open(sys.argv[1])) if int(r["agent_steps"]) <= 300_000]
+late = [float(r["mean_max_x"]) for r in rows if int(r["agent_steps"]) >= 250_000]
+clear = any(r["greedy_flag"] == "1" for r in rows)
+mean = sum(late) / len(late)
+print(f"rule at 300k: greedy clear {clear}, mean max x_pos 250k-300k {mean:.0f} over {len(late)} (bar: flag-eval-seed0's 1,737.7)")
+sys.exit(0 if clear or mean >= 1737.68 else 1)
+PY
+}
+# 2026-12-24, new VM: flag-refresh-seed0 (flag-eval-seed0's command plus --restart-refresh 0.1), 300k, then 500k
+# by the rule (beta pinned to 300k, as flag-eval-seed0's continuation).
 C5=~/runs/code-aae3479
-for T in 300000 500000; do
-  job flag-refresh-$T-seed0 $C5 ~/runs/flag-refresh/seed0-$T.json ~/runs/flag-refresh/seed0.log \
-    bin/bench.py learn --preset flag --seeds 0 --total-steps $T --restart-refresh 0.1 \
-    --keep-clears --run-root ~/runs/flag-refresh --no-progress --json
-done
+RF=~/runs/flag-refresh
+job flag-refresh-300000-seed0 $C5 $RF/seed0-300000.json $RF/seed0.log \
+  bin/bench.py learn --preset flag --seeds 0 --total-steps 300000 --restart-refresh 0.1 \
+  --keep-clears --run-root $RF --no-progress --json
+if goes_on $RF/flag-seed0/evaluations.csv; then
+  job flag-refresh-500000-seed0 $C5 $RF/seed0-500000.json $RF/seed0.log \
+    bin/bench.py learn --preset flag --seeds 0 --total-steps 500000 --restart-refresh 0.1 \
+    --keep-clears --run-root $RF --no-progress --json
+fi
+# 2026-12-24: pure RL bootstrapping on the epsilon-greedy policy's value (--target-epsilon 0.05, the training
+# epsilon's floor: Expected Sarsa for the policy played from 100k on), otherwise flag-eval-seed0's command and
+# schedule (300k, then 500k by the same rule).
+C6=~/runs/code-f97ded7
+TE=~/runs/flag-tepsilon
+job flag-tepsilon-300000-seed0 $C6 $TE/seed0-300000.json $TE/seed0.log \
+  bin/bench.py learn --preset flag --seeds 0 --total-steps 300000 --target-epsilon 0.05 \
+  --keep-clears --run-root $TE --no-progress --json
+if goes_on $TE/flag-seed0/evaluations.csv; then
+  job flag-tepsilon-500000-seed0 $C6 $TE/seed0-500000.json $TE/seed0.log \
+    bin/bench.py learn --preset flag --seeds 0 --total-steps 500000 --target-epsilon 0.05 \
+    --keep-clears --run-root $TE --no-progress --json
+fi
 echo "queue: all done"
