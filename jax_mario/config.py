@@ -123,6 +123,8 @@ class Config:
                               "DrQ: 4)", bounds=NON_NEGATIVE)
     target_epsilon: float = _opt(0.0, "bootstrap on the epsilon-greedy policy's value at this epsilon (Expected Sarsa; "
                                  "0: the max)", bounds=Bounds(0, 1, high_open=True))
+    average_updates: int = _opt(0, "evaluate and export a moving average of the online params over about H "
+                                "updates (0: off)", bounds=NON_NEGATIVE)
     priority: str = _opt("none", "replay sampling: none (uniform) or proportional (Schaul et al. 2016)", PRIORITIES)
     priority_alpha: float = _opt(0.6, "prioritized replay: how much |TD error| shapes sampling (0: uniform)",
                                  bounds=NON_NEGATIVE)

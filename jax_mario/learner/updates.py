@@ -17,13 +17,14 @@ Three variants, one formula. :func:`bootstrap_target` picks the next action with
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import optax
-from flax import struct
+from flax import serialization, struct
 from flax.training import train_state
 
 from jax_mario.learner.augment import random_shift
@@ -50,6 +51,25 @@ class LearnerState(train_state.TrainState):
     shift: int = struct.field(pytree_node=False, default=0)  # DrQ's random-shift pad in pixels; 0 off
     shift_seed: int = struct.field(pytree_node=False, default=0)
     target_epsilon: float = struct.field(pytree_node=False, default=0.0)  # Expected Sarsa's epsilon; 0: the max
+    average_params: Any = None  # the online params' moving average (average_decay > 0), else None
+    average_decay: float = struct.field(pytree_node=False, default=0.0)  # average_params' decay; 0: off
+
+
+def _state_dict(state: LearnerState) -> dict:
+    """flax's state dict of a learner, without ``average_params`` when none is kept: the checkpoints of
+    runs without ``--average-updates`` stay byte for byte what they were, and older ones load."""
+    fields = [f.name for f in dataclasses.fields(state) if f.metadata.get("pytree_node", True)]
+    return {name: serialization.to_state_dict(getattr(state, name)) for name in fields
+            if not (name == "average_params" and state.average_params is None)}
+
+
+def _from_state_dict(state: LearnerState, restored: dict) -> LearnerState:
+    names = _state_dict(state)  # the template's own fields: a kept average only where it keeps one
+    return state.replace(**{name: serialization.from_state_dict(getattr(state, name), restored[name], name=name)
+                            for name in names})
+
+
+serialization.register_serialization_state(LearnerState, _state_dict, _from_state_dict, override=True)
 
 
 def bootstrap_target(next_q_online, next_q_target, reward, done, gamma, double: bool, epsilon: float = 0.0):
@@ -108,6 +128,7 @@ def create_state(
     shift: int = 0,
     shift_seed: int = 0,
     target_epsilon: float = 0.0,
+    average_updates: int = 0,
 ) -> LearnerState:
     """A fresh learner: He-initialised params from ``key``, target params equal to them, Adam.
 
@@ -116,6 +137,7 @@ def create_state(
     ``margin_weight`` > 0 adds :func:`large_margin_loss` on demonstration samples (DQfD). ``shift`` > 0
     trains on DrQ's random shifts of every batch (:func:`augmented`), drawn from ``shift_seed``.
     ``target_epsilon`` > 0 bootstraps on the epsilon-greedy policy's value (:func:`bootstrap_target`).
+    ``average_updates`` H > 0 keeps :func:`moving_average` of the online params over about H updates.
     """
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}: valid choices are {', '.join(map(repr, VARIANTS))}")
@@ -125,6 +147,8 @@ def create_state(
         params=params,
         tx=adam(lr),
         target_params=params,
+        average_params=params if average_updates else None,
+        average_decay=average_decay(average_updates),
         variant=variant,
         gamma=gamma,
         target_every=target_every,
@@ -135,6 +159,25 @@ def create_state(
         shift_seed=shift_seed,
         target_epsilon=target_epsilon,
     )
+
+
+def average_decay(updates: int) -> float:
+    """The decay of a moving average over about ``updates`` updates, 1 - 1 / H (0: none)."""
+    return 1.0 - 1.0 / updates if updates else 0.0
+
+
+def moving_average(average, params, decay: float):
+    """Polyak averaging of the iterates (Polyak & Juditsky 1992), exponentially weighted:
+    average <- decay average + (1 - decay) params, after every update. In deep RL the average
+    of recent weights plays a steadier policy than the last iterate (Nikishin et al. 2018, "Improving
+    Stability in Deep Reinforcement Learning with Weight Averaging"), where a DQN's greedy policy
+    otherwise changes in many states within a few updates (policy churn, Schaul et al. 2022)."""
+    return optax.incremental_update(params, average, 1.0 - decay)
+
+
+def played_params(state: LearnerState):
+    """The params the agent is judged by: the moving average when one is kept, else the online params."""
+    return state.params if state.average_params is None else state.average_params
 
 
 def td_targets(state: LearnerState, batch: Batch) -> jax.Array:
@@ -199,6 +242,8 @@ def update(state: LearnerState, batch: Batch) -> tuple[LearnerState, dict]:
         new = new.replace(
             target_params=optax.periodic_update(new.params, state.target_params, new.step, state.target_every)
         )
+    if state.average_params is not None:
+        new = new.replace(average_params=moving_average(state.average_params, new.params, state.average_decay))
     abs_td = jnp.abs(y - q_taken)
     metrics = {
         "loss": loss,

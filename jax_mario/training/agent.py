@@ -23,7 +23,7 @@ from jax_mario.config import Config
 from jax_mario.learner.networks import FEATURES
 from jax_mario.learner.policy import make_stepped_policy
 from jax_mario.learner.schedules import epsilon_at, make_schedule
-from jax_mario.learner.updates import create_state, pretrain, update, update_many
+from jax_mario.learner.updates import create_state, played_params, pretrain, update, update_many
 from jax_mario.replay.batch import stack
 from jax_mario.training.devices import acting_device
 from jax_mario.training.state import METRICS, all_finite, metric_rows
@@ -35,7 +35,7 @@ def make_learner(config: Config, key, num_actions: int):
                         config.huber_delta, dueling=config.dueling, margin=config.demo_margin,
                         margin_weight=config.demo_margin_weight if config.demo != "none" else 0.0,
                         features=FEATURES[config.network], shift=config.augment_shift, shift_seed=config.seed,
-                        target_epsilon=config.target_epsilon)
+                        target_epsilon=config.target_epsilon, average_updates=config.average_updates)
 
 
 def agent_keys(config: Config):
@@ -123,6 +123,11 @@ class Agent:
         rows = metric_rows(self._pending)
         self._pending = []
         return rows, all_finite(rows)
+
+    def played_params(self):
+        """The params evaluations play and the run exports: the online params, or their moving average
+        with ``--average-updates`` (the actors act on the online ones either way)."""
+        return played_params(self.learner)
 
     # -- checkpoints ------------------------------------------------------------------------------
 

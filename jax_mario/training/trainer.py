@@ -161,7 +161,7 @@ class Trainer:
         checkpoint.save_checkpoint(self.run_dir, self.p.steps, self.agent.learner, self.agent.replay,
                                    dataclasses.asdict(self.p), {"obs": self.obs}, self.agent.acting_params())
         try:
-            checkpoint.save_params(self.run_dir / "params.msgpack", self.agent.learner.params)
+            checkpoint.save_params(self.run_dir / "params.msgpack", self.agent.played_params())
         except OSError as e:
             raise FileError(f"{self.run_dir / 'params.msgpack'}: cannot write ({e.strerror}); "
                             "the checkpoint is complete") from None
@@ -215,7 +215,7 @@ class Trainer:
         """Evaluation during training (jax_mario.training.evaluation), when agent steps ``before`` -> now reach it."""
         if not self.evaluation.due(before, self.p.steps):
             return
-        row = self.evaluation.evaluate(self.agent.learner.params, self.p.steps, self.p.episodes, self._wall(), self.tb)
+        row = self.evaluation.evaluate(self.agent.played_params(), self.p.steps, self.p.episodes, self._wall(), self.tb)
         for e in self.p.envs:  # the pause is not the episodes' own time: their steps/s leave it out
             e.wall += row["eval_seconds"]
 

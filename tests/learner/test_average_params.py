@@ -1,0 +1,104 @@
+"""--average-updates: the online params' moving average, played by evaluations and exported (Polyak
+averaging; Nikishin et al. 2018 for deep RL). By hand, in the jitted update, through the checkpoint
+format (unchanged without it), and through bin/train.py: what is played, exact resume, refused values.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import serialization
+from runs import train
+
+from jax_mario.learner.networks import FEATURES
+from jax_mario.learner.updates import average_decay, create_state, moving_average, played_params, update
+from jax_mario.replay.batch import Batch
+from jax_mario.replay.buffer import ReplayBuffer
+from jax_mario.storage.checkpoint import load_checkpoint, load_params
+from jax_mario.storage.rundir import read_config
+from jax_mario.training.agent import make_learner
+
+
+def test_the_average_by_hand():
+    """decay 0.75: 0.75 [1, 2] + 0.25 [3, 6] = [1.5, 3]; H = 4 updates gives that decay, 0 none."""
+    got = moving_average({"w": jnp.array([1.0, 2.0])}, {"w": jnp.array([3.0, 6.0])}, 0.75)
+    np.testing.assert_allclose(got["w"], [1.5, 3.0])
+    assert (average_decay(4), average_decay(1), average_decay(0)) == (0.75, 0.0, 0.0)
+
+
+def batch(seed: int, B: int = 8) -> Batch:
+    r = np.random.default_rng(seed)
+    return Batch(obs=jnp.asarray(r.integers(0, 256, (B, 4, 84, 84), dtype=np.uint8)),
+                 action=jnp.asarray(r.integers(0, 5, B, dtype=np.int32)),
+                 reward=jnp.asarray(r.normal(size=B).astype(np.float32)),
+                 next_obs=jnp.asarray(r.integers(0, 256, (B, 4, 84, 84), dtype=np.uint8)),
+                 done=jnp.zeros(B, jnp.float32), horizon=jnp.ones(B, jnp.int32))
+
+
+def test_every_update_moves_the_average_a_quarter_of_the_way_with_h_4():
+    """a_0 = theta_0 and a_k = 0.75 a_(k-1) + 0.25 theta_k after the k-th update, from the online
+    params each update produced; the played params are the average, the online ones are not."""
+    state = create_state(jax.random.key(0), 5, features=FEATURES["small"], average_updates=4)
+    want = state.params
+    for k in range(3):
+        state, _ = update(state, batch(k))
+        want = jax.tree.map(lambda a, p: 0.75 * a + 0.25 * p, want, state.params)
+    for got, expected in zip(jax.tree.leaves(state.average_params), jax.tree.leaves(want), strict=True):
+        np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-7)
+    assert played_params(state) is state.average_params
+    assert not all(np.allclose(a, b) for a, b in zip(jax.tree.leaves(state.average_params),
+                                                       jax.tree.leaves(state.params), strict=True))
+
+
+def test_without_it_the_learner_and_its_checkpoint_bytes_are_as_before():
+    """Off, nothing is kept, the online params are played, and the serialised state holds the four
+    fields it always held, so checkpoints written before the lever load."""
+    on = create_state(jax.random.key(0), 5, features=FEATURES["small"], average_updates=10)
+    off = create_state(jax.random.key(0), 5, features=FEATURES["small"])
+    assert off.average_params is None and played_params(off) is off.params
+    assert sorted(serialization.to_state_dict(off)) == ["opt_state", "params", "step", "target_params"]
+    assert sorted(serialization.to_state_dict(on)) == ["average_params", "opt_state", "params", "step",
+                                                      "target_params"]
+    stepped_on, _ = update(on, batch(0))
+    stepped_off, _ = update(off, batch(0))
+    for a, b in zip(jax.tree.leaves(stepped_on.params), jax.tree.leaves(stepped_off.params), strict=True):
+        assert np.array_equal(a, b)  # the average watches the update, it does not change it
+    restored = serialization.from_bytes(on, serialization.to_bytes(stepped_on))
+    for a, b in zip(jax.tree.leaves(restored.average_params), jax.tree.leaves(stepped_on.average_params),
+                    strict=True):
+        assert np.array_equal(a, b)
+
+
+CORRIDOR = ["--env", "corridor", "--average-updates", "20"]
+
+
+def test_evaluations_and_the_export_play_the_average(tmp_path):
+    """A corridor run of 200 agent steps (90 updates) evaluated once, at its end: best.msgpack (its only
+    evaluation's params) and params.msgpack both hold the checkpoint's average, not its online params."""
+    d = tmp_path / "run"
+    assert train(d, *CORRIDOR, "--total-steps", "200", "--eval-every", "200", "--eval-episodes", "1") == 0
+    config = read_config(d)
+    template = make_learner(config, jax.random.key(0), 2)
+    learner = load_checkpoint(d, template, ReplayBuffer(config.buffer_size, (4, 84, 84), 0))["learner"]
+    assert int(learner.step) > 0
+    for name in ("params.msgpack", "best.msgpack"):
+        saved = jax.tree.leaves(load_params(d / name))
+        assert all(np.array_equal(a, b) for a, b in zip(saved, jax.tree.leaves(learner.average_params), strict=True))
+        assert not all(np.array_equal(a, b) for a, b in zip(saved, jax.tree.leaves(learner.params), strict=True))
+
+
+def test_a_run_with_it_resumes_exactly(tmp_path):
+    from runs import resumed_equals_one_go
+
+    resumed_equals_one_go(tmp_path, CORRIDOR, total=240)
+
+
+@pytest.mark.parametrize("bad", ["-1", "0.5"])
+def test_bad_values_are_refused_in_one_line(bad, capsys):
+    from jax_mario.cli.train import train_main
+
+    with pytest.raises(SystemExit) as e:
+        train_main(["--average-updates", bad])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--average-updates" in err
