@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from flax import serialization
 from runs import train
+from td_cases import random_batch
 
 from jax_mario.learner.networks import FEATURES
 from jax_mario.learner.updates import average_decay, create_state, moving_average, played_params, update
-from jax_mario.replay.batch import Batch
 from jax_mario.replay.buffer import ReplayBuffer
 from jax_mario.storage.checkpoint import load_checkpoint, load_params
 from jax_mario.storage.rundir import read_config
@@ -26,22 +26,13 @@ def test_the_average_by_hand():
     assert (average_decay(4), average_decay(1), average_decay(0)) == (0.75, 0.0, 0.0)
 
 
-def batch(seed: int, B: int = 8) -> Batch:
-    r = np.random.default_rng(seed)
-    return Batch(obs=jnp.asarray(r.integers(0, 256, (B, 4, 84, 84), dtype=np.uint8)),
-                 action=jnp.asarray(r.integers(0, 5, B, dtype=np.int32)),
-                 reward=jnp.asarray(r.normal(size=B).astype(np.float32)),
-                 next_obs=jnp.asarray(r.integers(0, 256, (B, 4, 84, 84), dtype=np.uint8)),
-                 done=jnp.zeros(B, jnp.float32), horizon=jnp.ones(B, jnp.int32))
-
-
 def test_every_update_moves_the_average_a_quarter_of_the_way_with_h_4():
     """a_0 = theta_0 and a_k = 0.75 a_(k-1) + 0.25 theta_k after the k-th update, from the online
     params each update produced; the played params are the average, the online ones are not."""
     state = create_state(jax.random.key(0), 5, features=FEATURES["small"], average_updates=4)
     want = state.params
     for k in range(3):
-        state, _ = update(state, batch(k))
+        state, _ = update(state, random_batch(k))
         want = jax.tree.map(lambda a, p: 0.75 * a + 0.25 * p, want, state.params)
     for got, expected in zip(jax.tree.leaves(state.average_params), jax.tree.leaves(want), strict=True):
         np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-7)
@@ -59,8 +50,8 @@ def test_without_it_the_learner_and_its_checkpoint_bytes_are_as_before():
     assert sorted(serialization.to_state_dict(off)) == ["opt_state", "params", "step", "target_params"]
     assert sorted(serialization.to_state_dict(on)) == ["average_params", "opt_state", "params", "step",
                                                       "target_params"]
-    stepped_on, _ = update(on, batch(0))
-    stepped_off, _ = update(off, batch(0))
+    stepped_on, _ = update(on, random_batch(0))
+    stepped_off, _ = update(off, random_batch(0))
     for a, b in zip(jax.tree.leaves(stepped_on.params), jax.tree.leaves(stepped_off.params), strict=True):
         assert np.array_equal(a, b)  # the average watches the update, it does not change it
     restored = serialization.from_bytes(on, serialization.to_bytes(stepped_on))

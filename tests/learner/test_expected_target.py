@@ -9,11 +9,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import rlax
-from td_cases import random_td_case
+from td_cases import random_batch, random_td_case
 
 from jax_mario.learner.networks import FEATURES
 from jax_mario.learner.updates import bootstrap_target, create_state, td_targets
-from jax_mario.replay.batch import Batch
 
 ONLINE = jnp.array([[1.0, 5.0, 2.0], [3.0, 0.0, 1.0]])
 TARGET = jnp.array([[4.0, 2.0, 6.0], [0.0, 7.0, 1.0]])
@@ -64,21 +63,12 @@ def test_against_rlax_expected_sarsa(epsilon, double):
     assert not np.allclose(y, bootstrap_target(q_online, q_target, reward, done, 0.9, double))
 
 
-def small_batch(seed=0, B=8):
-    r = np.random.default_rng(seed)
-    return Batch(obs=jnp.asarray(r.integers(0, 256, (B, 4, 84, 84), dtype=np.uint8)),
-                 action=jnp.asarray(r.integers(0, 5, B, dtype=np.int32)),
-                 reward=jnp.asarray(r.normal(size=B).astype(np.float32)),
-                 next_obs=jnp.asarray(r.integers(0, 256, (B, 4, 84, 84), dtype=np.uint8)),
-                 done=jnp.zeros(B, jnp.float32), horizon=jnp.full(B, 3, jnp.int32))
-
-
 def test_the_state_carries_it_into_the_update():
     """A ddqn learner of target_epsilon 0.25 (3-step transitions): y = r + 0.9^3 V(s') with V from the
     online network's choice and the target network's values, computed here from its apply_fn."""
     state = create_state(jax.random.key(0), 5, "ddqn", target_epsilon=0.25, features=FEATURES["small"])
     state = state.replace(target_params=create_state(jax.random.key(1), 5, features=FEATURES["small"]).params)
-    batch = small_batch()
+    batch = random_batch(0, horizon=3)
     online, target = state.apply_fn(state.params, batch.next_obs), state.apply_fn(state.target_params, batch.next_obs)
     chosen = target[jnp.arange(8), online.argmax(-1)]
     want = batch.reward + 0.9 ** 3 * (0.75 * chosen + 0.25 * target.mean(-1))
