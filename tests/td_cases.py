@@ -15,7 +15,8 @@ def random_td_case(seed: int, batch: int = 64, actions: int = 5):
     action = jax.random.randint(k[1], (batch,), 0, actions)
     reward = jax.random.normal(k[2], (batch,))
     done = (jax.random.uniform(k[3], (batch,)) < 0.2).astype(jnp.float32)
-    return q_tm1, action, reward, done, jax.random.normal(k[4], (batch, actions)), jax.random.normal(k[5], (batch, actions))
+    q_online, q_target = jax.random.normal(k[4], (batch, actions)), jax.random.normal(k[5], (batch, actions))
+    return q_tm1, action, reward, done, q_online, q_target
 
 
 def random_batch(seed: int, batch: int = 8, horizon: int = 1) -> Batch:
