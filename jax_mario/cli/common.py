@@ -51,8 +51,8 @@ def add_source_flags(parser: Parser) -> None:
                         help="a params.msgpack, or a run directory (its config sets the environment)")
     parser.add_argument("--params", choices=tuple(rundir.PARAMS_FILES), default="last", help="with RUN_DIR: its "
                         "last params (params.msgpack), those of its best evaluation during training (best.msgpack, "
-                        "--eval-every), or of its latest evaluation whose greedy episode cleared the level "
-                        "(clear.msgpack) (default last)")
+                        "--eval-every), of its latest evaluation whose greedy episode cleared the level "
+                        "(clear.msgpack), or their moving average (average.msgpack, --average-updates) (default last)")
     parser.add_argument("--ensemble", nargs="+", metavar="PARAMS", help="play the mean of the Q-values of "
                         "these params files and PARAMS_OR_RUN_DIR's (a snapshot ensemble, jax_mario.learner.ensemble); "
                         "every member must be the same network")

@@ -18,7 +18,7 @@ def export_main(argv: list[str] | None = None) -> int:
     parser.add_argument("run_dir", metavar="RUN_DIR", help="a run directory")
     parser.add_argument("--params", choices=tuple(rundir.PARAMS_FILES), default="best",
                         help="its best evaluation's params (best.msgpack), its latest greedy clear's "
-                        "(clear.msgpack) or its last (default best)")
+                        "(clear.msgpack), its last, or their moving average (average.msgpack) (default best)")
     parser.add_argument("--ensemble", nargs="+", metavar="PARAMS", help="params files of the same network "
                         "(the run's snapshots) to stack with them: the agent plays their mean Q-values "
                         "(jax_mario.learner.ensemble)")

@@ -175,11 +175,6 @@ def moving_average(average, params, decay: float):
     return optax.incremental_update(params, average, 1.0 - decay)
 
 
-def played_params(state: LearnerState):
-    """The params the agent is judged by: the moving average when one is kept, else the online params."""
-    return state.params if state.average_params is None else state.average_params
-
-
 def td_targets(state: LearnerState, batch: Batch) -> jax.Array:
     """The variant's bootstrap targets y for a batch (no gradient flows through them)."""
     online = state.params

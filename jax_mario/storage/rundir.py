@@ -32,12 +32,14 @@ CSV_COLUMNS = ("episode", "agent_steps", "wall_seconds", "reward", "max_x_pos", 
 # one's evaluation row beside it.
 BEST, BEST_ROW = "best.msgpack", "best.json"
 CLEAR, CLEAR_ROW = "clear.msgpack", "clear.json"
-PARAMS_FILES = {"last": "params.msgpack", "best": BEST, "clear": CLEAR}
+AVERAGE = "average.msgpack"  # --average-updates: the moving average of the online params, beside them
+PARAMS_FILES = {"last": "params.msgpack", "best": BEST, "clear": CLEAR, "average": AVERAGE}
 CHOSEN_ROWS = {"best": BEST_ROW, "clear": CLEAR_ROW}
 # Why a chosen params file can be missing: the one reason evaluate.py, perturb.py and export.py give.
 MISSING = {"best": "the run was trained without --eval-every, or has not reached its first evaluation",
            "clear": "no evaluation's greedy episode has reached the flag and cleared the level, or the run has "
-                    "no --eval-every"}
+                    "no --eval-every",
+           "average": "the run was trained without --average-updates"}
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "gymnasium", "gym-super-mario-bros", "nes-py", "numpy")
 
 

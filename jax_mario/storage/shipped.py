@@ -91,7 +91,7 @@ def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = (), figu
                               + (f" ({rundir.MISSING[which]})" if which in rundir.MISSING else ""))
     config = rundir.read_config(run_dir)  # a one-line FileError for a run without a readable config
     record = json.loads((run_dir / "config.json").read_text())
-    chosen = rundir.read_best(run_dir, which) if which != "last" else None
+    chosen = rundir.read_best(run_dir, which) if which in rundir.CHOSEN_ROWS else None
     steps = chosen["agent_steps"] if chosen else rundir.trained_so_far(run_dir)[0]
     record["model"] = {"run_dir": str(run_dir), "params": which, "agent_steps": steps, "chosen_by": chosen}
     # A plain export copies the file's bytes; only a stack to write or figures to check need the params.

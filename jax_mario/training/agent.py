@@ -23,7 +23,7 @@ from jax_mario.config import Config
 from jax_mario.learner.networks import FEATURES
 from jax_mario.learner.policy import make_stepped_policy
 from jax_mario.learner.schedules import epsilon_at, make_schedule
-from jax_mario.learner.updates import create_state, played_params, pretrain, update, update_many
+from jax_mario.learner.updates import create_state, pretrain, update, update_many
 from jax_mario.replay.batch import stack
 from jax_mario.training.devices import acting_device
 from jax_mario.training.state import METRICS, all_finite, metric_rows
@@ -124,10 +124,9 @@ class Agent:
         self._pending = []
         return rows, all_finite(rows)
 
-    def played_params(self):
-        """The params evaluations play and the run exports: the online params, or their moving average
-        with ``--average-updates`` (the actors act on the online ones either way)."""
-        return played_params(self.learner)
+    def average_params(self):
+        """The online params' moving average (``--average-updates``), or None when none is kept."""
+        return self.learner.average_params
 
     # -- checkpoints ------------------------------------------------------------------------------
 

@@ -56,6 +56,11 @@ def snapshot_name(agent_steps: int) -> str:
     return f"clear-{agent_steps:010d}"
 
 
+def average_name(agent_steps: int) -> str:
+    """``average-0000500000``: the moving average at an evaluation's step (``--average-updates``)."""
+    return f"average-{agent_steps:010d}"
+
+
 def due(before: int, after: int, every: int | None) -> bool:
     """Whether agent steps ``before`` -> ``after`` (one loop step, num_envs steps) reach a multiple of
     ``every``: with several environments the evaluation falls on the first step at or past it."""
@@ -172,6 +177,14 @@ class Evaluation(NoEvaluation):
                 name = snapshot_name(agent_steps)
                 self._keep(params, row, f"{SNAPSHOTS}/{name}.msgpack", f"{SNAPSHOTS}/{name}.json")
         return row
+
+    def keep_average(self, average, agent_steps: int) -> None:
+        """With ``--average-updates``, the moving average of the params just evaluated, as
+        ``snapshots/average-STEP.msgpack``: the same evaluation's online params and their average,
+        paired for fresh episodes (the row measured the online ones, so no row file)."""
+        if average is not None:
+            (self.run_dir / SNAPSHOTS).mkdir(exist_ok=True)
+            save_params(self.run_dir / SNAPSHOTS / f"{average_name(agent_steps)}.msgpack", average)
 
     def _keep(self, params, row: dict, params_file: str, row_file: str) -> None:
         # The params first: a row file never names params that are not on disk.

@@ -160,11 +160,14 @@ class Trainer:
         self.p.evaluations = self.evaluation.state()
         checkpoint.save_checkpoint(self.run_dir, self.p.steps, self.agent.learner, self.agent.replay,
                                    dataclasses.asdict(self.p), {"obs": self.obs}, self.agent.acting_params())
-        try:
-            checkpoint.save_params(self.run_dir / "params.msgpack", self.agent.played_params())
-        except OSError as e:
-            raise FileError(f"{self.run_dir / 'params.msgpack'}: cannot write ({e.strerror}); "
-                            "the checkpoint is complete") from None
+        exports = {"params.msgpack": self.agent.learner.params, rundir.AVERAGE: self.agent.average_params()}
+        for name, params in exports.items():
+            if params is None:
+                continue
+            try:
+                checkpoint.save_params(self.run_dir / name, params)
+            except OSError as e:
+                raise FileError(f"{self.run_dir / name}: cannot write ({e.strerror}); the checkpoint is complete") from None
 
     def _wall(self) -> float:
         return self._wall0 + time.perf_counter() - self._t0
@@ -215,7 +218,8 @@ class Trainer:
         """Evaluation during training (jax_mario.training.evaluation), when agent steps ``before`` -> now reach it."""
         if not self.evaluation.due(before, self.p.steps):
             return
-        row = self.evaluation.evaluate(self.agent.played_params(), self.p.steps, self.p.episodes, self._wall(), self.tb)
+        row = self.evaluation.evaluate(self.agent.learner.params, self.p.steps, self.p.episodes, self._wall(), self.tb)
+        self.evaluation.keep_average(self.agent.average_params(), self.p.steps)
         for e in self.p.envs:  # the pause is not the episodes' own time: their steps/s leave it out
             e.wall += row["eval_seconds"]
 
