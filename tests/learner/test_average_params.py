@@ -3,12 +3,14 @@ et al. 2018 for deep RL). By hand, in the jitted update, through the checkpoint 
 without it), and through bin/train.py: the files it writes, exact resume, refused values.
 """
 
+import csv
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from flax import serialization
-from runs import train
+from runs import rows, train
 from td_cases import random_batch
 
 from jax_mario.learner.networks import FEATURES
@@ -63,6 +65,11 @@ def test_without_it_the_learner_and_its_checkpoint_bytes_are_as_before():
 CORRIDOR = ["--env", "corridor", "--average-updates", "20"]
 
 
+def csv_rows(path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def test_a_run_keeps_the_average_beside_its_params_and_at_every_evaluation(tmp_path):
     """A corridor run of 200 agent steps (90 updates), evaluated at 100 and 200: the evaluations play the
     online params (best.msgpack is one of theirs, as without the option), average.msgpack holds the
@@ -87,6 +94,20 @@ def test_a_run_keeps_the_average_beside_its_params_and_at_every_evaluation(tmp_p
     assert not same(d / "snapshots" / "average-0000000100.msgpack", learner.average_params)
     best = rundir.read_best(d)["agent_steps"]
     assert same(d / "best.msgpack", learner.params) == (best == 200)
+
+
+def test_a_run_with_it_trains_and_evaluates_bit_for_bit_as_one_without(tmp_path):
+    from runs import untimed
+
+    flags = ["--env", "corridor", "--total-steps", "200", "--eval-every", "100", "--eval-episodes", "2"]
+    assert train(tmp_path / "on", *flags, "--average-updates", "20") == 0
+    assert train(tmp_path / "off", *flags) == 0
+    assert untimed(rows(tmp_path / "on")) == untimed(rows(tmp_path / "off"))
+    for name in ("params.msgpack", "best.msgpack"):
+        assert (tmp_path / "on" / name).read_bytes() == (tmp_path / "off" / name).read_bytes()
+    evals = [[{k: v for k, v in r.items() if "seconds" not in k} for r in csv_rows(tmp_path / run / "evaluations.csv")]
+             for run in ("on", "off")]
+    assert evals[0] == evals[1] and len(evals[0]) == 2
 
 
 def test_evaluate_plays_a_runs_average_and_a_run_without_one_says_why(tmp_path, capsys):
