@@ -6,6 +6,11 @@ set -u
 PY=/work/main/.venv/bin/python
 child=
 trap 'echo "$(date -u +%FT%H:%M) queue: SIGTERM"; [ -n "$child" ] && kill -TERM "$child"; wait "$child"; exit 0' TERM INT
+tree() {  # tree COMMIT: the path of a detached worktree of COMMIT, made if a new VM has none
+  local dir=~/runs/code-$1
+  [ -d "$dir" ] || git -C /work/main worktree add --detach "$dir" "$1" >/dev/null 2>&1 || { echo "no worktree for $1"; exit 1; }
+  echo "$dir"
+}
 job() {  # job NAME CODE_DIR JSON LOG COMMAND...
   local name=$1 code=$2 json=$3 log=$4; shift 4
   mkdir -p "$(dirname "$json")"
@@ -29,22 +34,12 @@ print(f"rule at 300k: greedy clear {clear}, mean max x_pos 250k-300k {mean:.0f} 
 sys.exit(0 if clear or mean >= 1737.68 else 1)
 PY
 }
-# 2026-12-24, new VM: flag-refresh-seed0 (flag-eval-seed0's command plus --restart-refresh 0.1), 300k, then 500k
-# by the rule (beta pinned to 300k, as flag-eval-seed0's continuation).
-C5=~/runs/code-aae3479
-RF=~/runs/flag-refresh
-job flag-refresh-300000-seed0 $C5 $RF/seed0-300000.json $RF/seed0.log \
-  bin/bench.py learn --preset flag --seeds 0 --total-steps 300000 --restart-refresh 0.1 \
-  --keep-clears --run-root $RF --no-progress --json
-if goes_on $RF/flag-seed0/evaluations.csv; then
-  job flag-refresh-500000-seed0 $C5 $RF/seed0-500000.json $RF/seed0.log \
-    bin/bench.py learn --preset flag --seeds 0 --total-steps 500000 --restart-refresh 0.1 \
-    --keep-clears --run-root $RF --no-progress --json
-fi
+# (2026-12-24: flag-refresh-seed0 from 0 on the new VM, at aae3479: stopped at 300,000 by the rule; see
+# results/robust/COMMANDS.md.)
 # 2026-12-24: pure RL bootstrapping on the epsilon-greedy policy's value (--target-epsilon 0.05, the training
 # epsilon's floor: Expected Sarsa for the policy played from 100k on), otherwise flag-eval-seed0's command and
 # schedule (300k, then 500k by the same rule).
-C6=~/runs/code-f97ded7
+C6=$(tree f97ded7)
 TE=~/runs/flag-tepsilon
 job flag-tepsilon-300000-seed0 $C6 $TE/seed0-300000.json $TE/seed0.log \
   bin/bench.py learn --preset flag --seeds 0 --total-steps 300000 --target-epsilon 0.05 \
@@ -54,4 +49,24 @@ if goes_on $TE/flag-seed0/evaluations.csv; then
     bin/bench.py learn --preset flag --seeds 0 --total-steps 500000 --target-epsilon 0.05 \
     --keep-clears --run-root $TE --no-progress --json
 fi
+# 2026-12-24, for the next session. flag-tepsilon-seed0 on to 1M, flag-eval-seed0's schedule (it led at 300k).
+job flag-tepsilon-1000000-seed0 $C6 $TE/seed0-1000000.json $TE/seed0.log \
+  bin/bench.py learn --preset flag --seeds 0 --total-steps 1000000 --target-epsilon 0.05 \
+  --keep-clears --run-root $TE --no-progress --json
+# The recipe on a second seed (issue 37 asks for 2 of seeds 0-2), with the online params' moving average kept
+# (--average-updates 1000, ~4,000 agent steps: it changes neither training nor evaluations, tested), and the
+# evaluations' epsilon episodes under sticky actions so that the best snapshot is chosen for play off the path.
+C7=$(tree 37e8949)
+for T in 300000 500000 1000000; do
+  job flag-tepsilon-$T-seed1 $C7 $TE/seed1-$T.json $TE/seed1.log \
+    bin/bench.py learn --preset flag --seeds 1 --total-steps $T --target-epsilon 0.05 --average-updates 1000 \
+    --eval-sticky 0.25 --keep-clears --run-root $TE --no-progress --json
+done
+# Then issue 38: the paper's DQN (no target network), flag-eval-seed0's command with --variant dqn, to 1M.
+DQ=~/runs/flag-dqn
+for T in 300000 500000 1000000; do
+  job flag-dqn-$T-seed0 $C7 $DQ/seed0-$T.json $DQ/seed0.log \
+    bin/bench.py learn --preset flag --variant dqn --seeds 0 --total-steps $T \
+    --keep-clears --run-root $DQ --no-progress --json
+done
 echo "queue: all done"
