@@ -3,6 +3,8 @@
 import csv
 from pathlib import Path
 
+import pytest
+
 from jax_mario.cli.train import train_main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,3 +47,13 @@ def resumed_equals_one_go(tmp_path, flags, total: int = 400) -> list[dict]:
     assert untimed(one) == untimed(rows(tmp_path / "split"))
     assert (tmp_path / "one" / "params.msgpack").read_bytes() == (tmp_path / "split" / "params.msgpack").read_bytes()
     return one
+
+
+def refused(flags: list[str], capsys) -> str:
+    """train.py's one-line refusal of ``flags``: assert it exits 2 with one line; that line."""
+    with pytest.raises(SystemExit) as e:
+        train_main(flags)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    return err

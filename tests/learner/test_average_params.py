@@ -129,10 +129,6 @@ def test_a_run_with_it_resumes_exactly(tmp_path):
 
 @pytest.mark.parametrize("bad", ["-1", "0.5"])
 def test_bad_values_are_refused_in_one_line(bad, capsys):
-    from jax_mario.cli.train import train_main
+    from runs import refused
 
-    with pytest.raises(SystemExit) as e:
-        train_main(["--average-updates", bad])
-    assert e.value.code == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "--average-updates" in err
+    assert "--average-updates" in refused(["--average-updates", bad], capsys)

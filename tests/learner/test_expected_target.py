@@ -86,10 +86,6 @@ def test_a_run_with_it_resumes_exactly(tmp_path):
 
 @pytest.mark.parametrize("bad", ["1", "-0.1", "1.5"])
 def test_values_outside_0_1_are_refused_in_one_line(bad, capsys):
-    from jax_mario.cli.train import train_main
+    from runs import refused
 
-    with pytest.raises(SystemExit) as e:
-        train_main(["--target-epsilon", bad])
-    assert e.value.code == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "invalid --target-epsilon: must be in [0, 1)" in err
+    assert "invalid --target-epsilon: must be in [0, 1)" in refused(["--target-epsilon", bad], capsys)
