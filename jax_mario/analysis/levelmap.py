@@ -27,7 +27,7 @@ def _camera(info: dict, nes) -> int:
 def level_strip(world: int = 1, stage: int = 1, max_depth: int = 400, progress=None) -> np.ndarray:
     """An RGB strip (240, width, 3) of world-stage, as far as the search gets (the flag on 1-1)."""
     env = make_env(world, stage, actions="right_only")
-    actions, _ = search(env, macros_for("right_only"), max_depth, progress=progress)
+    actions = search(env, macros_for("right_only"), max_depth, progress=progress).actions
     strip = np.zeros((240, 4096 + 2 * SCREEN_WIDTH, 3), np.uint8)
     _, info = env.reset()
     right_edge = 0

@@ -110,10 +110,24 @@ def _demo_share(args: dict, parser, as_json: bool) -> int:
     return 0
 
 
+def _stages(args: dict, parser, log, as_json: bool) -> int:
+    from jax_mario.bench import stages
+
+    try:
+        todo = stages.parse_stages(args["stages"])
+    except ValueError as e:
+        parser.error(str(e))
+    if not args["max_seconds"] > 0:
+        parser.error(f"invalid --max-seconds {args['max_seconds']}: must be > 0")
+    rows = stages.search_stages(todo, Path(args["cache"]), args["max_seconds"], log)
+    print(json.dumps({"stages": rows, "found": sum(r["flag"] for r in rows)})) if as_json else stages.print_stages(rows)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="bench.py", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="which", required=True,
-                                metavar="{env,actors,learner,train,all,learn,checkpoint,demo-share}")
+                                metavar="{env,actors,learner,train,all,learn,checkpoint,demo-share,stages}")
     p_env = sub.add_parser("env", help="emulator pipeline frames/s against the raw emulator")
     p_env.add_argument("--steps", type=int, default=1500, help="agent steps per round (default 1500)")
     p_env.add_argument("--rounds", type=int, default=3, help="alternating rounds (default 3)")
@@ -142,6 +156,14 @@ def main(argv: list[str] | None = None) -> int:
     p_ckpt.add_argument("--new-steps", type=int, default=25_000, help="agent steps between the two (default 25,000)")
     p_ckpt.add_argument("--dir", help="where to write them (default: a temporary directory)")
     p_ckpt.add_argument("--json", action="store_true", help="print one JSON object")
+    p_stages = sub.add_parser("stages", help="the demonstration's search on a list of stages: a table of which "
+                              "have a path to their end, its length, the search's time and the furthest x_pos")
+    p_stages.add_argument("stages", nargs="+", metavar="STAGE", help="W-S (1-2), a world W (all four of it), or all")
+    p_stages.add_argument("--cache", default="runs/.demo-cache", metavar="DIR", help="the demonstration cache, "
+                          "read and written (default runs/.demo-cache: the one bin/train.py --run-dir runs/NAME reads)")
+    p_stages.add_argument("--max-seconds", type=float, default=1800.0, metavar="S",
+                          help="each search's time limit (default 1800)")
+    p_stages.add_argument("--json", action="store_true", help="print one JSON object")
     p_share = sub.add_parser("demo-share", help="the share of every batch DQfD's priority bonus would give a run's "
                              "demonstration at its checkpoint, against the fixed --demo-share it trained with")
     p_share.add_argument("run_dir", metavar="RUN_DIR", help="a run trained with --demo and --priority")
@@ -168,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
         return _learn(args, parser, log, as_json)
     if which == "demo-share":
         return _demo_share(args, parser, as_json)
+    if which == "stages":
+        return _stages(args, parser, log, as_json)
     if which == "checkpoint":
         if args["buffer_size"] < 1 or args["new_steps"] < 1:
             parser.error("--buffer-size and --new-steps must be >= 1")

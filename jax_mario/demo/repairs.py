@@ -78,8 +78,8 @@ def find_repairs(demo: Demo, points: list[int], seed: int, beam: int = 24, max_d
         for at in points:
             wrong = wrong_action(int(demo.actions[at]), n_actions, rng)
             start = time.perf_counter()
-            path, flag = search(envs, macros, max_depth, beam,
-                                start=list(demo.actions[:at]) + [wrong])
+            path, flag, *_ = search(envs, macros, max_depth, beam,
+                                    start=list(demo.actions[:at]) + [wrong])
             repairs.append(Repair(at, wrong, path, flag, round(time.perf_counter() - start, 3)))
             if progress is not None:
                 progress(f"repair at step {at} of {len(demo)}: {'flag' if flag else 'no way on'} in "

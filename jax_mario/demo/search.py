@@ -22,6 +22,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from jax_mario.envs.actions import ACTION_SETS
 from jax_mario.envs.mario import make_env
@@ -64,27 +65,49 @@ def _expand(env, states: list, macros: list[tuple[int, int]]) -> list[list]:
     return [[_play(env, state, macro) for macro in macros] for _, state, _ in states]
 
 
+class Found(NamedTuple):
+    """What a search found: the agent actions (to the flag, or to the furthest state), whether they reach the
+    flag, the depths searched, the furthest x_pos reached and why it stopped (one of :data:`STOPS`)."""
+
+    actions: list
+    flag: bool
+    depth: int
+    furthest_x: int
+    stop: str
+
+
+STOPS = ("flag", "stalled", "time", "depth", "dead end")
+PATIENCE = 50  # depths without a new furthest x_pos before a search gives up (~200 agent steps of no progress)
+MAX_SECONDS = 1800.0  # find_demo's time limit: 1-1 takes ~5 min on the 2-core VM, the longest stages a few times that
+
+
 def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int = BEAM,
-           progress=None, start: list[int] | None = None) -> tuple[list[int], bool]:
+           progress=None, start: list[int] | None = None, patience: int | None = PATIENCE,
+           max_seconds: float | None = None) -> Found:
     """A beam search over ``macros`` from the level start (or from the state after the agent
     actions ``start``, which the path returned begins with) to the flag, or as far as it gets.
 
-    Returns the agent actions and whether they reach the flag. ``envs`` is one environment or
-    several of the same level, which expand the beam's states in threads (nes-py releases the
-    GIL while it emulates); their results are merged in the beam's order, so any number of
-    them gives the same path. They must not truncate episodes (stall_steps None): a wait
-    would end the search's episodes. Deterministic: the same level and macros give the same path.
+    It stops at the flag, after ``max_depth`` depths, when every line died ("dead end"), when the
+    furthest x_pos has not grown for ``patience`` depths ("stalled": a maze that loops back, a wall
+    the macros cannot pass) or after ``max_seconds``; its memory is the beam's ``beam`` save states.
+    ``envs`` is one environment or several of the same level, which expand the beam's states in threads
+    (nes-py releases the GIL while it emulates); their results are merged in the beam's order, so any
+    number of them gives the same path. They must not truncate episodes (stall_steps None): a wait
+    would end the search's episodes. Deterministic: the same level and macros give the same path
+    (a time limit aside).
     """
     envs = envs if isinstance(envs, (list, tuple)) else [envs]
     _, info = envs[0].reset()
     for a in start or ():
         _, _, terminated, truncated, info = envs[0].step(int(a))
         if terminated or truncated:  # the start itself ends the episode: at the flag, or no way on
-            return list(start), bool(info["flag_get"])
+            return Found(list(start), bool(info["flag_get"]), 0, int(info["x_pos"]),
+                         "flag" if info["flag_get"] else "dead end")
     frontier = [(int(info["x_pos"]), envs[0].snapshot(), list(start or ()))]
-    best = frontier[0]
+    best, best_depth, stop, depth = frontier[0], 0, "depth", 0
+    began = time.perf_counter()
     with ThreadPoolExecutor(max_workers=len(envs)) as pool:
-        for depth in range(max_depth):
+        for depth in range(1, max_depth + 1):
             parts = [frontier[i::len(envs)] for i in range(len(envs))]
             played = list(pool.map(_expand, envs, parts, [macros] * len(envs)))
             children = {}
@@ -94,17 +117,25 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
                         continue
                     path = actions + [macro[0]] * steps
                     if after is None:
-                        return path, True
+                        return Found(path, True, depth, int(info["x_pos"]), "flag")
                     key = (int(info["x_pos"]) // 8, int(info["y_pos"]) // 16)
                     if key not in children:
                         children[key] = (int(info["x_pos"]), after, path)
             if not children:
+                stop = "dead end"
                 break
             frontier = sorted(children.values(), key=lambda c: c[0], reverse=True)[:beam]
-            best = max(best, frontier[0], key=lambda c: c[0])
+            if frontier[0][0] > best[0]:
+                best, best_depth = frontier[0], depth
             if progress is not None and depth % 20 == 0:
-                progress(f"search: depth {depth}, x_pos {frontier[0][0]}")
-    return best[2], False
+                progress(f"search: depth {depth}, x_pos {frontier[0][0]} (furthest {best[0]})")
+            if patience is not None and depth - best_depth >= patience:
+                stop = "stalled"
+                break
+            if max_seconds is not None and time.perf_counter() - began > max_seconds:
+                stop = "time"
+                break
+    return Found(best[2], False, depth, best[0], stop)
 
 
 @dataclass(frozen=True)
@@ -122,6 +153,8 @@ class Demo:
     flag: bool
     search_seconds: float
     repairs: tuple = ()  # jax_mario.demo.repairs.Repair, with --demo-repairs (kept in a cache of their own)
+    depth: int = 0  # the search's depths and why it stopped (Found.stop; "" in caches made before 2026-12-24)
+    stop: str = ""
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -143,18 +176,32 @@ def replay(env, actions: list[int]) -> tuple[list[int], list[float], bool]:
 
 
 def find_demo(world: int = 1, stage: int = 1, actions: str = "paper", reward: str = "paper", frame_skip: int = 4,
-              max_depth: int = 400, progress=None) -> Demo:
-    """Search world-stage with the run's action set, frame skip and reward; the path as a :class:`Demo`."""
+              max_depth: int = 400, progress=None, patience: int | None = PATIENCE,
+              max_seconds: float | None = MAX_SECONDS) -> Demo:
+    """Search world-stage with the run's action set, frame skip and reward; the path (to the flag, or
+    to the furthest state reached) as a :class:`Demo`, whose ``stop`` says why the search ended."""
     envs = [make_env(world, stage, actions, reward, frame_skip) for _ in range(os.cpu_count() or 1)]
     try:
         start = time.perf_counter()
-        path, _ = search(envs, macros_for(actions), max_depth, progress=progress)
+        found = search(envs, macros_for(actions), max_depth, progress=progress, patience=patience,
+                       max_seconds=max_seconds)
         seconds = time.perf_counter() - start
-        xs, rewards, flag = replay(envs[0], path)
+        xs, rewards, flag = replay(envs[0], found.actions)
     finally:
         for env in envs:
             env.close()
-    return Demo(world, stage, actions, frame_skip, reward, path, xs, rewards, flag, round(seconds, 3))
+    return Demo(world, stage, actions, frame_skip, reward, found.actions, xs, rewards, flag, round(seconds, 3),
+                depth=found.depth, stop=found.stop)
+
+
+def demo_summary(demo: Demo) -> str:
+    """One line on where a demonstration's search ended, for a log or an error."""
+    if demo.flag:
+        return f"reached the flag in {len(demo)} agent steps ({demo.depth} depths, {demo.search_seconds:.0f} s)"
+    why = {"stalled": "stalled: its furthest x_pos stopped growing", "time": "out of time", "depth": "its depth limit",
+           "dead end": "every line died"}.get(demo.stop, "stopped")
+    return (f"found no way to the flag: furthest x_pos {max(demo.x_pos, default=0)} after {demo.depth} depths "
+            f"and {demo.search_seconds:.0f} s ({why})")
 
 
 def cache_path(cache_dir: Path, world: int, stage: int, actions: str, frame_skip: int, reward: str) -> Path:
@@ -171,13 +218,15 @@ def read_demo(path: Path) -> Demo | None:
 
 
 def cached_demo(cache_dir: Path, world: int = 1, stage: int = 1, actions: str = "paper", reward: str = "paper",
-                frame_skip: int = 4, progress=None) -> tuple[Demo, bool]:
-    """:func:`find_demo`, made once and kept as JSON in ``cache_dir``; (the demo, whether it was cached)."""
+                frame_skip: int = 4, progress=None, max_seconds: float | None = MAX_SECONDS) -> tuple[Demo, bool]:
+    """:func:`find_demo`, made once and kept as JSON in ``cache_dir``; (the demo, whether it was cached). A search
+    that found no path is kept too, with where and why it stopped: the stage is not searched again."""
     path = cache_path(cache_dir, world, stage, actions, frame_skip, reward)
     saved = read_demo(path)
-    if saved is not None:
+    # A search cut by its time limit is searched again with a longer one; every other is final.
+    if saved is not None and not (saved.stop == "time" and (max_seconds is None or max_seconds > saved.search_seconds)):
         return saved, True
-    demo = find_demo(world, stage, actions, reward, frame_skip, progress=progress)
+    demo = find_demo(world, stage, actions, reward, frame_skip, progress=progress, max_seconds=max_seconds)
     path.parent.mkdir(parents=True, exist_ok=True)
     from jax_mario.storage.files import atomic_write
 

@@ -56,6 +56,15 @@ class Snapshot:
     last_byte: int = 0  # the buttons of the last frame, which sticky actions repeat
 
 
+def x_position(ram) -> int:
+    """Mario's level x: the page byte (0x6D) times 256 plus the x on the page (0x86), as gym-super-mario-bros
+    reads it, but the page read as signed: in 4-4 the package's unsigned read gave the search x_pos 65,535
+    (page 0xFF), the furthest of all by 62,000, and a jump as large to the reward. No stage is 128 pages
+    long, so wherever the page is a real one the two readings agree."""
+    page = int(ram[0x6D])
+    return (page - 256 if page >= 0x80 else page) * 256 + int(ram[0x86])
+
+
 def _check_choice(name: str, value, choices) -> None:
     if value not in choices:
         valid = f"{choices[0]}..{choices[-1]}" if isinstance(choices[0], int) else ", ".join(map(repr, choices))
@@ -120,9 +129,10 @@ class MarioEnv(gym.Env):
     # -- emulator access -------------------------------------------------------------
 
     def _readout(self) -> tuple[int, int, bool, bool]:
-        """x_pos, clock, dying-or-dead and flag of the current frame, as the package's info has them."""
+        """x_pos (:func:`x_position`), clock, dying-or-dead and flag of the current frame, as the package's
+        info has them."""
         nes = self.nes
-        return nes._x_position, nes._time, nes._is_dying or nes._is_dead, nes._flag_get
+        return x_position(nes.ram), nes._time, nes._is_dying or nes._is_dead, nes._flag_get
 
     def _advance(self, byte: int) -> tuple[float, float, bool]:
         """One emulator frame: (unclipped reward, clipped reward, terminated)."""

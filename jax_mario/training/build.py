@@ -8,7 +8,7 @@ import dataclasses
 from pathlib import Path
 
 from jax_mario.config import Config
-from jax_mario.demo.search import Demo, DemoError, cached_demo
+from jax_mario.demo.search import Demo, DemoError, cached_demo, demo_summary
 from jax_mario.envs.actions import ACTION_SETS
 from jax_mario.envs.corridor import ACTIONS as CORRIDOR_ACTIONS
 from jax_mario.envs.corridor import Corridor
@@ -56,8 +56,7 @@ def make_demo(config: Config, cache_dir: Path, progress=print) -> Demo | None:
     demo, cached = cached_demo(cache_dir, config.world, config.stage, config.actions, config.reward,
                                config.frame_skip, progress)
     if not demo.flag:
-        raise DemoError(f"--demo search: the search of {config.world}-{config.stage} stopped at x_pos "
-                         f"{max(demo.x_pos, default=0)} without reaching the flag")
+        raise DemoError(f"--demo search: the search of {config.world}-{config.stage} {demo_summary(demo)}")
     how = f"from the cache in {cache_dir}" if cached else f"found by search in {demo.search_seconds:.0f} s"
     progress(f"demonstration: {len(demo)} agent steps to the flag, {how}")
     if config.demo_repairs:

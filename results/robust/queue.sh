@@ -34,39 +34,17 @@ print(f"rule at 300k: greedy clear {clear}, mean max x_pos 250k-300k {mean:.0f} 
 sys.exit(0 if clear or mean >= 1737.68 else 1)
 PY
 }
-# (2026-12-24: flag-refresh-seed0 from 0 on the new VM, at aae3479: stopped at 300,000 by the rule; see
-# results/robust/COMMANDS.md.)
-# 2026-12-24: pure RL bootstrapping on the epsilon-greedy policy's value (--target-epsilon 0.05, the training
-# epsilon's floor: Expected Sarsa for the policy played from 100k on), otherwise flag-eval-seed0's command and
-# schedule (300k, then 500k by the same rule).
-C6=$(tree f97ded7)
-TE=~/runs/flag-tepsilon
-job flag-tepsilon-300000-seed0 $C6 $TE/seed0-300000.json $TE/seed0.log \
-  bin/bench.py learn --preset flag --seeds 0 --total-steps 300000 --target-epsilon 0.05 \
-  --keep-clears --run-root $TE --no-progress --json
-if goes_on $TE/flag-seed0/evaluations.csv; then
-  job flag-tepsilon-500000-seed0 $C6 $TE/seed0-500000.json $TE/seed0.log \
-    bin/bench.py learn --preset flag --seeds 0 --total-steps 500000 --target-epsilon 0.05 \
-    --keep-clears --run-root $TE --no-progress --json
-fi
-# 2026-12-24, for the next session. flag-tepsilon-seed0 on to 1M, flag-eval-seed0's schedule (it led at 300k).
-job flag-tepsilon-1000000-seed0 $C6 $TE/seed0-1000000.json $TE/seed0.log \
-  bin/bench.py learn --preset flag --seeds 0 --total-steps 1000000 --target-epsilon 0.05 \
-  --keep-clears --run-root $TE --no-progress --json
+# Earlier jobs (flag-refresh-seed0, flag-tepsilon-seed0 to 500k) are in git history and results/robust/COMMANDS.md.
+# 2026-12-24, session 2: a new VM again (~/runs gone, flag-tepsilon-seed0's 500k checkpoint with it), so every job
+# must end within one session (~100 agent steps/s here: 1M takes ~3 h, more than a session holds).
 # The recipe on a second seed (issue 37 asks for 2 of seeds 0-2), with the online params' moving average kept
 # (--average-updates 1000, ~4,000 agent steps: it changes neither training nor evaluations, tested), and the
 # evaluations' epsilon episodes under sticky actions so that the best snapshot is chosen for play off the path.
+TE=~/runs/flag-tepsilon
 C7=$(tree 37e8949)
-for T in 300000 500000 1000000; do
+for T in 300000 500000; do
   job flag-tepsilon-$T-seed1 $C7 $TE/seed1-$T.json $TE/seed1.log \
     bin/bench.py learn --preset flag --seeds 1 --total-steps $T --target-epsilon 0.05 --average-updates 1000 \
     --eval-sticky 0.25 --keep-clears --run-root $TE --no-progress --json
-done
-# Then issue 38: the paper's DQN (no target network), flag-eval-seed0's command with --variant dqn, to 1M.
-DQ=~/runs/flag-dqn
-for T in 300000 500000 1000000; do
-  job flag-dqn-$T-seed0 $C7 $DQ/seed0-$T.json $DQ/seed0.log \
-    bin/bench.py learn --preset flag --variant dqn --seeds 0 --total-steps $T \
-    --keep-clears --run-root $DQ --no-progress --json
 done
 echo "queue: all done"

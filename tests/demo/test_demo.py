@@ -79,13 +79,13 @@ def test_a_short_search_is_deterministic_on_any_number_of_threads_and_replays_ex
         # A narrow beam (8 of the search's 24) keeps it short; 3 threads still split it.
         # Two searches from the level start, one thread and three (the beam split 3 ways): equal paths
         # are a repeat's determinism and the thread count's irrelevance at once.
-        path, flag = search.search(envs[0], search.macros_for("paper"), max_depth=4, beam=8)
-        threaded, _ = search.search(envs, search.macros_for("paper"), max_depth=4, beam=8)
+        path, flag, depth, furthest, stop = search.search(envs[0], search.macros_for("paper"), max_depth=4, beam=8)
+        threaded = search.search(envs, search.macros_for("paper"), max_depth=4, beam=8).actions
         xs, rewards, _ = search.replay(envs[0], path)
     finally:
         for env in envs:
             env.close()
-    assert path == threaded and not flag
+    assert path == threaded and not flag and (depth, stop) == (4, "depth") and xs[-1] == furthest
     assert 10 <= len(path) and xs[-1] > 60 + 40  # it went right from x_pos ~40
     assert sum(rewards) > 0
 
@@ -96,6 +96,7 @@ DATA = Path(__file__).resolve().parents[1] / "data"  # the search's 1-1 demonstr
 def test_the_cached_demonstration_replays_to_the_flag_through_the_flag_presets_pipeline():
     found, cached = search.cached_demo(DATA, 1, 1, "paper", "paper", 4)
     assert cached and found.flag and len(found) == 304 and found.x_pos[-1] >= 3150
+    assert (found.depth, found.stop) == (0, "")  # a cache made before the search said why it stopped
     config = Config(**apply_preset("flag", {}))  # its stall truncation (100 steps) too
     env = make_environment(config)
     try:

@@ -49,7 +49,8 @@ def test_the_wrong_action_is_any_other_uniformly():
 def test_a_search_from_a_start_returns_a_path_that_begins_with_it(shown):
     env = make_env(1, 1, "paper", "paper", 4)
     try:  # a start that reaches the flag itself: returned as it is
-        assert search.search(env, search.macros_for("paper"), start=shown.actions) == (list(shown.actions), True)
+        found = search.search(env, search.macros_for("paper"), start=shown.actions)
+        assert (found.actions, found.flag, found.stop) == (list(shown.actions), True, "flag")
     finally:
         env.close()
 

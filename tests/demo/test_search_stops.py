@@ -1,0 +1,87 @@
+"""Where a search stops (jax_mario.demo.search, issue 39): at the flag, or in bounded time with one line on
+what it reached; and the signed x_pos it ranks states by (jax_mario.envs.mario.x_position)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from jax_mario.config import Config
+from jax_mario.demo import search
+from jax_mario.demo.search import Demo, DemoError, demo_summary
+from jax_mario.envs.mario import make_env, x_position
+from jax_mario.presets import apply_preset
+from jax_mario.training.build import make_demo
+
+
+@pytest.mark.parametrize("page, x, want", [
+    (0, 40, 40),            # 1-1's start
+    (12, 0x80, 12 * 256 + 128),
+    (0x7F, 0xFF, 32767),    # the largest page read as it is
+    (0xFF, 0xFF, -1),       # the package's 65,535
+    (0x80, 0, -32768),
+])
+def test_x_position_reads_the_page_signed(page, x, want):
+    ram = np.zeros(0x800, np.uint8)
+    ram[0x6D], ram[0x86] = page, x
+    assert x_position(ram) == want
+
+
+def test_the_env_reads_the_emulators_page_signed_and_agrees_with_the_package_on_real_pages():
+    env = make_env(1, 1)
+    try:
+        _, info = env.reset()
+        assert info["x_pos"] == env.nes._x_position == 40
+        for _ in range(30):  # run right a few pages' worth of pixels
+            _, _, _, _, info = env.step(1)
+        assert info["x_pos"] == env.nes._x_position > 40
+        env.nes.ram[0x6D] = 0xFF  # what 4-4's maze left in the page byte
+        assert env._readout()[0] == -256 + int(env.nes.ram[0x86]) and env.nes._x_position >= 65280
+    finally:
+        env.close()
+
+
+def test_a_search_that_makes_no_progress_stops_stalled_with_the_furthest_state():
+    env = make_env(1, 1)
+    try:  # NOOP held for 3 steps is the only macro: Mario stands at x_pos 40 for ever
+        found = search.search(env, [(0, 3)], max_depth=400, patience=5)
+    finally:
+        env.close()
+    assert found == search.Found([], False, 5, 40, "stalled")  # the start: no later state is further
+
+
+def test_a_search_out_of_time_stops_after_the_depth_under_way():
+    env = make_env(1, 1)
+    try:
+        found = search.search(env, search.macros_for("paper"), patience=None, max_seconds=0.0)
+    finally:
+        env.close()
+    assert (found.flag, found.depth, found.stop) == (False, 1, "time") and found.furthest_x > 40
+
+
+def _stalled_cache(tmp_path, world, stage):
+    """The cache file find_demo would have left for a search of world-stage that stalled at x_pos 722."""
+    demo = Demo(world, stage, "paper", 4, "paper", [1, 1, 3], [500, 610, 722], [1.0, 1.0, 1.0], False, 96.5,
+                depth=57, stop="stalled")
+    kept = {k: v for k, v in demo.__dict__.items() if k != "repairs"}
+    path = search.cache_path(tmp_path, world, stage, "paper", 4, "paper")
+    path.write_text(json.dumps({"format": search.FORMAT, **kept}))
+    return demo
+
+
+def test_a_stalled_search_is_cached_with_why_and_read_back(tmp_path):
+    demo = _stalled_cache(tmp_path, 4, 4)
+    found, cached = search.cached_demo(tmp_path, 4, 4)
+    assert cached and found == demo
+    assert demo_summary(found) == ("found no way to the flag: furthest x_pos 722 after 57 depths and 96 s "
+                                   "(stalled: its furthest x_pos stopped growing)")
+
+
+def test_training_on_a_stage_without_a_path_fails_in_one_line_naming_what_it_reached(tmp_path):
+    _stalled_cache(tmp_path, 4, 4)
+    config = Config(**apply_preset("demo", {"world": 4, "stage": 4}))
+    with pytest.raises(DemoError) as e:
+        make_demo(config, tmp_path, progress=lambda line: None)
+    message = str(e.value)
+    assert "\n" not in message and message.startswith("--demo search: the search of 4-4 found no way to the flag")
+    assert "furthest x_pos 722" in message
