@@ -32,6 +32,7 @@ from jax_mario.envs.mario import make_env
 MACROS = ((("NOOP",), 3), (("right", "B"), 2), (("right",), 2), (("right", "A", "B"), 2),
           (("right", "A", "B"), 5), (("right", "A", "B"), 9), (("right", "A"), 6))
 BEAM = 24  # states kept at each depth of the search
+BACKTRACK = 20  # depths whose states below the beam's cut are kept, to go back to when every line dies
 FORMAT = 1
 
 
@@ -83,13 +84,16 @@ MAX_SECONDS = 1800.0  # find_demo's time limit: 1-1 takes ~5 min on the 2-core V
 
 def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int = BEAM,
            progress=None, start: list[int] | None = None, patience: int | None = PATIENCE,
-           max_seconds: float | None = None) -> Found:
+           max_seconds: float | None = None, backtrack: int = BACKTRACK) -> Found:
     """A beam search over ``macros`` from the level start (or from the state after the agent
     actions ``start``, which the path returned begins with) to the flag, or as far as it gets.
 
-    It stops at the flag, after ``max_depth`` depths, when every line died ("dead end"), when the
-    furthest x_pos has not grown for ``patience`` depths ("stalled": a maze that loops back, a wall
-    the macros cannot pass) or after ``max_seconds``; its memory is the beam's ``beam`` save states.
+    When every line of the beam dies (states in the air over a pit outrank one waiting at its edge),
+    it goes back to the states the beam cut at the latest of the last ``backtrack`` depths, the
+    next ``beam`` in rank. It stops at the flag, after ``max_depth`` depths, when no line is left
+    ("dead end"), when the furthest x_pos has not grown for ``patience`` depths ("stalled": a maze
+    that loops back, a wall the macros cannot pass) or after ``max_seconds``; its memory is the
+    beam's states and the cut ones of ``backtrack`` depths, a few thousand save states at most.
     ``envs`` is one environment or several of the same level, which expand the beam's states in threads
     (nes-py releases the GIL while it emulates); their results are merged in the beam's order, so any
     number of them gives the same path. They must not truncate episodes (stall_steps None): a wait
@@ -104,7 +108,7 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
             return Found(list(start), bool(info["flag_get"]), 0, int(info["x_pos"]),
                          "flag" if info["flag_get"] else "dead end")
     frontier = [(int(info["x_pos"]), envs[0].snapshot(), list(start or ()))]
-    best, best_depth, stop, depth = frontier[0], 0, "depth", 0
+    best, best_depth, stop, depth, spares = frontier[0], 0, "depth", 0, []
     began = time.perf_counter()
     with ThreadPoolExecutor(max_workers=len(envs)) as pool:
         for depth in range(1, max_depth + 1):
@@ -121,10 +125,18 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
                     key = (int(info["x_pos"]) // 8, int(info["y_pos"]) // 16)
                     if key not in children:
                         children[key] = (int(info["x_pos"]), after, path)
-            if not children:
+            ranked = sorted(children.values(), key=lambda c: c[0], reverse=True)
+            if ranked:
+                if ranked[beam:] and backtrack:
+                    spares = (spares + [ranked[beam:]])[-backtrack:]
+            elif spares:  # every line died: back to the latest states the beam cut, the next in rank
+                ranked = spares.pop()
+                if ranked[beam:]:
+                    spares.append(ranked[beam:])
+            else:
                 stop = "dead end"
                 break
-            frontier = sorted(children.values(), key=lambda c: c[0], reverse=True)[:beam]
+            frontier = ranked[:beam]
             if frontier[0][0] > best[0]:
                 best, best_depth = frontier[0], depth
             if progress is not None and depth % 20 == 0:

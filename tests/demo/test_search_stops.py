@@ -85,3 +85,39 @@ def test_training_on_a_stage_without_a_path_fails_in_one_line_naming_what_it_rea
     message = str(e.value)
     assert "\n" not in message and message.startswith("--demo search: the search of 4-4 found no way to the flag")
     assert "furthest x_pos 722" in message
+
+
+class Ledge:
+    """A stand-in for MarioEnv on a line: wait (0), walk one cell (1) or jump three (2); the flag at cell 8. A jump
+    that lands on cell 3 or beyond dooms Mario (he dies at his next step, whatever he does), so the furthest
+    state after a jump is always the doomed one: a beam of one that keeps the furthest dies with it."""
+
+    def reset(self):
+        self.x, self.doomed = 0, False
+        return None, self._info()
+
+    def _info(self):
+        return {"x_pos": 8 * self.x, "y_pos": 0, "flag_get": self.x >= 8}  # 8 px a cell: one search key a cell
+
+    def step(self, action):
+        if self.doomed:
+            return None, 0.0, True, False, {**self._info(), "flag_get": False}
+        self.x += (0, 1, 3)[action]
+        self.doomed = action == 2 and self.x >= 3
+        return None, 0.0, self.x >= 8, False, self._info()
+
+    def snapshot(self):
+        return self.x, self.doomed
+
+    def restore(self, state):
+        self.x, self.doomed = state
+
+
+def test_when_every_line_dies_the_search_goes_back_to_the_states_its_beam_cut():
+    macros = [(0, 1), (1, 1), (2, 1)]
+    found = search.search(Ledge(), macros, beam=1, patience=None)
+    # Walked to cell 5 (each jump before doomed the beam's one line, and it went back to the walk), then
+    # jumped to the flag: the jump that reaches the flag ends the search before its doom.
+    assert (found.actions, found.flag, found.stop) == ([1, 1, 1, 1, 1, 2], True, "flag")
+    without = search.search(Ledge(), macros, beam=1, patience=None, backtrack=0)
+    assert without == search.Found([2], False, 2, 24, "dead end")  # the doomed jump was its furthest
