@@ -2,6 +2,7 @@
 what it reached; and the signed x_pos it ranks states by (jax_mario.envs.mario.x_position)."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,8 @@ from jax_mario.demo.search import Demo, DemoError, demo_summary
 from jax_mario.envs.mario import make_env, x_position
 from jax_mario.presets import apply_preset
 from jax_mario.training.build import make_demo
+
+DATA = Path(__file__).resolve().parents[1] / "data"  # the search's cached demonstrations (1-1, 1-4)
 
 
 @pytest.mark.parametrize("page, x, want", [
@@ -121,3 +124,19 @@ def test_when_every_line_dies_the_search_goes_back_to_the_states_its_beam_cut():
     assert (found.actions, found.flag, found.stop) == ([1, 1, 1, 1, 1, 2], True, "flag")
     without = search.search(Ledge(), macros, beam=1, patience=None, backtrack=0)
     assert without == search.Found([2], False, 2, 24, "dead end")  # the doomed jump was its furthest
+
+
+def test_a_castles_end_the_axe_counts_as_the_stages_end():
+    # The search's 1-4 path (bin/bench.py stages 1, 2026-12-24: 220 agent steps, 226 s niced), cached as
+    # training keeps it: replayed from the stage's start, only its last step ends the stage, at the axe
+    # (gym-super-mario-bros' world-over mode, Bowser in an enemy slot), not at a flagpole.
+    found, cached = search.cached_demo(DATA, 1, 4, "paper", "paper", 4)
+    assert cached and found.flag and len(found) == 220 and found.stop == "flag"
+    env = make_env(1, 4)
+    try:
+        _, _, flag = search.replay(env, found.actions[:-1])
+        assert not flag and not env.nes._flag_get
+        _, _, terminated, _, info = env.step(found.actions[-1])
+        assert terminated and info["flag_get"] and env.nes._is_world_over and 0x2D in env.nes._enemy_types
+    finally:
+        env.close()
