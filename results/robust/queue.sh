@@ -36,14 +36,15 @@ PY
 }
 # Earlier jobs (flag-refresh-seed0, flag-tepsilon-seed0 to 500k) are in git history and results/robust/COMMANDS.md.
 # 2026-12-24, session 2: a new VM again (~/runs gone, flag-tepsilon-seed0's 500k checkpoint with it), so every job
-# must end within one session (~100 agent steps/s here: 1M takes ~3 h, more than a session holds). The 1M job
-# runs on to the session's end and is SIGTERM'd (a checkpoint): if the next VM keeps ~/runs, it resumes there.
+# must end within one session (~100 agent steps/s here: 1M takes ~3 h, more than a session holds).
+# (A 1M job after it, to be SIGTERM'd at the session's end, was dropped: its checkpoint would most likely be lost
+# with the VM, and the CPU went to this session's evaluations; results/robust/COMMANDS.md 15:10.)
 # The recipe on a second seed (issue 37 asks for 2 of seeds 0-2), with the online params' moving average kept
 # (--average-updates 1000, ~4,000 agent steps: it changes neither training nor evaluations, tested), and the
 # evaluations' epsilon episodes under sticky actions so that the best snapshot is chosen for play off the path.
 TE=~/runs/flag-tepsilon
 C7=$(tree 37e8949)
-for T in 300000 500000 1000000; do
+for T in 300000 500000; do
   job flag-tepsilon-$T-seed1 $C7 $TE/seed1-$T.json $TE/seed1.log \
     bin/bench.py learn --preset flag --seeds 1 --total-steps $T --target-epsilon 0.05 --average-updates 1000 \
     --eval-sticky 0.25 --keep-clears --run-root $TE --no-progress --json
