@@ -239,9 +239,17 @@ def cached_demo(cache_dir: Path, world: int = 1, stage: int = 1, actions: str = 
     if saved is not None and not (saved.stop == "time" and (max_seconds is None or max_seconds > saved.search_seconds)):
         return saved, True
     demo = find_demo(world, stage, actions, reward, frame_skip, progress=progress, max_seconds=max_seconds)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    write_demo(cache_dir, demo)
+    return demo, False
+
+
+def write_demo(cache_dir: Path, demo: Demo) -> Path:
+    """Keep ``demo`` in ``cache_dir`` as :func:`read_demo` reads it (without its repairs, which keep a cache of
+    their own); the file's path."""
     from jax_mario.storage.files import atomic_write
 
-    kept = {k: v for k, v in asdict(demo).items() if k != "repairs"}  # repairs keep a cache of their own
+    path = cache_path(cache_dir, demo.world, demo.stage, demo.actions_set, demo.frame_skip, demo.reward)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    kept = {k: v for k, v in asdict(demo).items() if k != "repairs"}
     atomic_write(path, json.dumps({"format": FORMAT, **kept}).encode())
-    return demo, False
+    return path

@@ -1,7 +1,6 @@
 """Where a search stops (jax_mario.demo.search, issue 39): at the flag, or in bounded time with one line on
 what it reached; and the signed x_pos it ranks states by (jax_mario.envs.mario.x_position)."""
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -66,9 +65,7 @@ def _stalled_cache(tmp_path, world, stage):
     """The cache file find_demo would have left for a search of world-stage that stalled at x_pos 722."""
     demo = Demo(world, stage, "paper", 4, "paper", [1, 1, 3], [500, 610, 722], [1.0, 1.0, 1.0], False, 96.5,
                 depth=57, stop="stalled")
-    kept = {k: v for k, v in demo.__dict__.items() if k != "repairs"}
-    path = search.cache_path(tmp_path, world, stage, "paper", 4, "paper")
-    path.write_text(json.dumps({"format": search.FORMAT, **kept}))
+    search.write_demo(tmp_path, demo)
     return demo
 
 
