@@ -4,7 +4,9 @@ Go-Explore's first phase (Ecoffet et al. 2019, 2021) explores a deterministic em
 save states until a path exists; its second phase robustifies that path into a policy. Here
 the first phase is a beam search over macro-actions (an action held for a few agent steps):
 at each depth every kept state tries every macro, states where Mario died are dropped, the
-rest are deduplicated by position and the ``beam`` furthest right are kept. The search runs
+rest are deduplicated by position and the ``beam`` furthest right are kept (once that stalls, as
+in a maze whose wrong turns loop back, the furthest of as many different cells as the beam holds,
+Go-Explore's cells of position). The search runs
 on the training run's own environment (action set, frame skip, reward), through its save
 states (``MarioEnv.snapshot``), so the path it returns is a list of the run's agent actions
 that replays exactly from the level start. The level strip of the death map
@@ -33,6 +35,7 @@ MACROS = ((("NOOP",), 3), (("right", "B"), 2), (("right",), 2), (("right", "A", 
           (("right", "A", "B"), 5), (("right", "A", "B"), 9), (("right", "A"), 6))
 BEAM = 24  # states kept at each depth of the search
 BACKTRACK = 20  # depths whose states below the beam's cut are kept, to go back to when every line dies
+CELL = (128, 32)  # x_pos and y_pos pixels a cell, in the search's second mode (half a screen wide, two blocks high)
 FORMAT = 1
 
 
@@ -63,18 +66,36 @@ def _play(env, snapshot, macro) -> tuple[dict | None, object, int]:
 
 def _expand(env, states: list, macros: list[tuple[int, int]]) -> list[list]:
     """Every macro from every state, on one environment: for each state, each macro's ``_play``."""
-    return [[_play(env, state, macro) for macro in macros] for _, state, _ in states]
+    return [[_play(env, state[1], macro) for macro in macros] for state in states]
+
+
+def _rank(children: list, cells: bool) -> list:
+    """The children (x_pos, state, path, y_pos) in the beam's order: furthest right first; with ``cells``, the
+    furthest of each cell (:data:`CELL`) first, the cells by their furthest x_pos, then the second of each, and
+    so on, so that a beam cut keeps lines at other heights and further back (a maze's loop sends every line
+    at the wrong height back to a copy of the way it came; Ecoffet et al. 2021 keep one state a cell for the same
+    reason)."""
+    ranked = sorted(children, key=lambda c: c[0], reverse=True)
+    if not cells:
+        return ranked
+    by_cell: dict = {}
+    for c in ranked:
+        by_cell.setdefault((c[0] // CELL[0], c[3] // CELL[1]), []).append(c)
+    rounds = [[cell[i] for cell in by_cell.values() if i < len(cell)] for i in range(max(map(len, by_cell.values())))]
+    return [c for r in rounds for c in r]
 
 
 class Found(NamedTuple):
     """What a search found: the agent actions (to the flag, or to the furthest state), whether they reach the
-    flag, the depths searched, the furthest x_pos reached and why it stopped (one of :data:`STOPS`)."""
+    flag, the depths searched, the furthest x_pos reached, why it stopped (one of :data:`STOPS`) and the depth
+    from which it kept a state a cell (0: never stalled)."""
 
     actions: list
     flag: bool
     depth: int
     furthest_x: int
     stop: str
+    cells_from: int = 0
 
 
 STOPS = ("flag", "stalled", "time", "depth", "dead end")
@@ -90,9 +111,11 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
 
     When every line of the beam dies (states in the air over a pit outrank one waiting at its edge),
     it goes back to the states the beam cut at the latest of the last ``backtrack`` depths, the
-    next ``beam`` in rank. It stops at the flag, after ``max_depth`` depths, when no line is left
-    ("dead end"), when the furthest x_pos has not grown for ``patience`` depths ("stalled": a maze
-    that loops back, a wall the macros cannot pass) or after ``max_seconds``; its memory is the
+    next ``beam`` in rank. When the furthest x_pos has not grown for ``patience`` depths (a maze
+    that loops back, a wall the macros cannot pass), it keeps the furthest state of each cell
+    (:func:`_rank`) from then on, and stops "stalled" if that too gains nothing for ``patience``
+    depths. It stops at the flag, after ``max_depth`` depths, when no line is left ("dead end") or
+    after ``max_seconds``; its memory is the
     beam's states and the cut ones of ``backtrack`` depths, a few thousand save states at most.
     ``envs`` is one environment or several of the same level, which expand the beam's states in threads
     (nes-py releases the GIL while it emulates); their results are merged in the beam's order, so any
@@ -107,25 +130,25 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
         if terminated or truncated:  # the start itself ends the episode: at the flag, or no way on
             return Found(list(start), bool(info["flag_get"]), 0, int(info["x_pos"]),
                          "flag" if info["flag_get"] else "dead end")
-    frontier = [(int(info["x_pos"]), envs[0].snapshot(), list(start or ()))]
-    best, best_depth, stop, depth, spares = frontier[0], 0, "depth", 0, []
+    frontier = [(int(info["x_pos"]), envs[0].snapshot(), list(start or ()), int(info["y_pos"]))]
+    best, best_depth, stop, depth, spares, cells_from = frontier[0], 0, "depth", 0, [], 0
     began = time.perf_counter()
     with ThreadPoolExecutor(max_workers=len(envs)) as pool:
         for depth in range(1, max_depth + 1):
             parts = [frontier[i::len(envs)] for i in range(len(envs))]
             played = list(pool.map(_expand, envs, parts, [macros] * len(envs)))
             children = {}
-            for k, (_, _, actions) in enumerate(frontier):  # the beam's order, whichever thread played it
+            for k, parent in enumerate(frontier):  # the beam's order, whichever thread played it
                 for macro, (info, after, steps) in zip(macros, played[k % len(envs)][k // len(envs)]):
                     if info is None:
                         continue
-                    path = actions + [macro[0]] * steps
+                    path = parent[2] + [macro[0]] * steps
                     if after is None:
-                        return Found(path, True, depth, int(info["x_pos"]), "flag")
-                    key = (int(info["x_pos"]) // 8, int(info["y_pos"]) // 16)
-                    if key not in children:
-                        children[key] = (int(info["x_pos"]), after, path)
-            ranked = sorted(children.values(), key=lambda c: c[0], reverse=True)
+                        return Found(path, True, depth, int(info["x_pos"]), "flag", cells_from)
+                    x, y = int(info["x_pos"]), int(info["y_pos"])
+                    if (x // 8, y // 16) not in children:
+                        children[(x // 8, y // 16)] = (x, after, path, y)
+            ranked = _rank(list(children.values()), cells_from > 0)
             if ranked:
                 if ranked[beam:] and backtrack:
                     spares = (spares + [ranked[beam:]])[-backtrack:]
@@ -142,12 +165,14 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
             if progress is not None and depth % 20 == 0:
                 progress(f"search: depth {depth}, x_pos {frontier[0][0]} (furthest {best[0]})")
             if patience is not None and depth - best_depth >= patience:
-                stop = "stalled"
-                break
+                if cells_from:
+                    stop = "stalled"
+                    break
+                cells_from, best_depth = depth + 1, depth  # the second mode, with patience anew
             if max_seconds is not None and time.perf_counter() - began > max_seconds:
                 stop = "time"
                 break
-    return Found(best[2], False, depth, best[0], stop)
+    return Found(best[2], False, depth, best[0], stop, cells_from)
 
 
 @dataclass(frozen=True)
@@ -167,6 +192,7 @@ class Demo:
     repairs: tuple = ()  # jax_mario.demo.repairs.Repair, with --demo-repairs (kept in a cache of their own)
     depth: int = 0  # the search's depths and why it stopped (Found.stop; "" in caches made before 2026-12-24)
     stop: str = ""
+    cells_from: int = 0  # the depth from which it kept a state a cell (Found.cells_from; 0: it never stalled)
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -203,7 +229,7 @@ def find_demo(world: int = 1, stage: int = 1, actions: str = "paper", reward: st
         for env in envs:
             env.close()
     return Demo(world, stage, actions, frame_skip, reward, found.actions, xs, rewards, flag, round(seconds, 3),
-                depth=found.depth, stop=found.stop)
+                depth=found.depth, stop=found.stop, cells_from=found.cells_from)
 
 
 def demo_summary(demo: Demo) -> str:
@@ -212,6 +238,8 @@ def demo_summary(demo: Demo) -> str:
         return f"reached the flag in {len(demo)} agent steps ({demo.depth} depths, {demo.search_seconds:.0f} s)"
     why = {"stalled": "stalled: its furthest x_pos stopped growing", "time": "out of time", "depth": "its depth limit",
            "dead end": "every line died"}.get(demo.stop, "stopped")
+    if demo.cells_from:
+        why += f", a state a cell from depth {demo.cells_from}"
     return (f"found no way to the flag: furthest x_pos {max(demo.x_pos, default=0)} after {demo.depth} depths "
             f"and {demo.search_seconds:.0f} s ({why})")
 
@@ -232,11 +260,16 @@ def read_demo(path: Path) -> Demo | None:
 def cached_demo(cache_dir: Path, world: int = 1, stage: int = 1, actions: str = "paper", reward: str = "paper",
                 frame_skip: int = 4, progress=None, max_seconds: float | None = MAX_SECONDS) -> tuple[Demo, bool]:
     """:func:`find_demo`, made once and kept as JSON in ``cache_dir``; (the demo, whether it was cached). A search
-    that found no path is kept too, with where and why it stopped: the stage is not searched again."""
+    that found no path is kept too, with where and why it stopped: the stage is not searched again, unless the
+    search was cut by its time limit or stalled before it had its second mode (``cells_from`` 0)."""
     path = cache_path(cache_dir, world, stage, actions, frame_skip, reward)
     saved = read_demo(path)
-    # A search cut by its time limit is searched again with a longer one; every other is final.
-    if saved is not None and not (saved.stop == "time" and (max_seconds is None or max_seconds > saved.search_seconds)):
+    # A search cut by its time limit is searched again with a longer one, and one that stalled before the search had
+    # its second mode (cells_from 0) again; every other is final.
+    longer = saved is not None and (max_seconds is None or max_seconds > saved.search_seconds)
+    old_stall = saved is not None and saved.stop == "stalled" and not saved.cells_from
+    again = (saved is not None and saved.stop == "time" and longer) or old_stall
+    if saved is not None and not again:
         return saved, True
     demo = find_demo(world, stage, actions, reward, frame_skip, progress=progress, max_seconds=max_seconds)
     write_demo(cache_dir, demo)

@@ -79,7 +79,7 @@ def test_a_short_search_is_deterministic_on_any_number_of_threads_and_replays_ex
         # A narrow beam (8 of the search's 24) keeps it short; 3 threads still split it.
         # Two searches from the level start, one thread and three (the beam split 3 ways): equal paths
         # are a repeat's determinism and the thread count's irrelevance at once.
-        path, flag, depth, furthest, stop = search.search(envs[0], search.macros_for("paper"), max_depth=4, beam=8)
+        path, flag, depth, furthest, stop, _ = search.search(envs[0], search.macros_for("paper"), max_depth=4, beam=8)
         threaded = search.search(envs, search.macros_for("paper"), max_depth=4, beam=8).actions
         xs, rewards, _ = search.replay(envs[0], path)
     finally:

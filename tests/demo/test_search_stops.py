@@ -49,7 +49,8 @@ def test_a_search_that_makes_no_progress_stops_stalled_with_the_furthest_state()
         found = search.search(env, [(0, 3)], max_depth=400, patience=5)
     finally:
         env.close()
-    assert found == search.Found([], False, 5, 40, "stalled")  # the start: no later state is further
+    # Stalled at depth 5, then a state a cell from depth 6, stalled again 5 depths on; the start: none is further
+    assert found == search.Found([], False, 10, 40, "stalled", 6)
 
 
 def test_a_search_out_of_time_stops_after_the_depth_under_way():
@@ -61,10 +62,11 @@ def test_a_search_out_of_time_stops_after_the_depth_under_way():
     assert (found.flag, found.depth, found.stop) == (False, 1, "time") and found.furthest_x > 40
 
 
-def _stalled_cache(tmp_path, world, stage):
-    """The cache file find_demo would have left for a search of world-stage that stalled at x_pos 722."""
+def _stalled_cache(tmp_path, world, stage, cells_from=41):
+    """The cache file find_demo would have left for a search of world-stage that stalled at x_pos 722 (its second
+    mode from depth 41; 0: a cache of the search before it had one)."""
     demo = Demo(world, stage, "paper", 4, "paper", [1, 1, 3], [500, 610, 722], [1.0, 1.0, 1.0], False, 96.5,
-                depth=57, stop="stalled")
+                depth=57, stop="stalled", cells_from=cells_from)
     search.write_demo(tmp_path, demo)
     return demo
 
@@ -74,7 +76,17 @@ def test_a_stalled_search_is_cached_with_why_and_read_back(tmp_path):
     found, cached = search.cached_demo(tmp_path, 4, 4)
     assert cached and found == demo
     assert demo_summary(found) == ("found no way to the flag: furthest x_pos 722 after 57 depths and 96 s "
-                                   "(stalled: its furthest x_pos stopped growing)")
+                                   "(stalled: its furthest x_pos stopped growing, a state a cell from depth 41)")
+
+
+def test_a_cache_that_stalled_before_the_search_kept_a_state_a_cell_is_searched_again(tmp_path, monkeypatch):
+    _stalled_cache(tmp_path, 4, 4, cells_from=0)
+    again = Demo(4, 4, "paper", 4, "paper", [1, 3], [600, 900], [1.0, 1.0], False, 50.0, depth=80, stop="stalled",
+                 cells_from=33)
+    calls = []
+    monkeypatch.setattr(search, "find_demo", lambda *args, **kwargs: calls.append(args) or again)
+    assert search.cached_demo(tmp_path, 4, 4) == (again, False) and len(calls) == 1
+    assert search.cached_demo(tmp_path, 4, 4) == (again, True) and len(calls) == 1  # the new search is final
 
 
 def test_training_on_a_stage_without_a_path_fails_in_one_line_naming_what_it_reached(tmp_path):
@@ -87,14 +99,30 @@ def test_training_on_a_stage_without_a_path_fails_in_one_line_naming_what_it_rea
     assert "furthest x_pos 722" in message
 
 
-class Ledge:
+class StandIn:
+    """A stand-in for MarioEnv: its state is the attributes named in FIELDS, all 0 at the level start."""
+
+    FIELDS: tuple = ()
+
+    def reset(self):
+        for name in self.FIELDS:
+            setattr(self, name, 0)
+        return None, self._info()
+
+    def snapshot(self):
+        return tuple(getattr(self, name) for name in self.FIELDS)
+
+    def restore(self, state):
+        for name, value in zip(self.FIELDS, state, strict=True):
+            setattr(self, name, value)
+
+
+class Ledge(StandIn):
     """A stand-in for MarioEnv on a line: wait (0), walk one cell (1) or jump three (2); the flag at cell 8. A jump
     that lands on cell 3 or beyond dooms Mario (he dies at his next step, whatever he does), so the furthest
     state after a jump is always the doomed one: a beam of one that keeps the furthest dies with it."""
 
-    def reset(self):
-        self.x, self.doomed = 0, False
-        return None, self._info()
+    FIELDS = ("x", "doomed")
 
     def _info(self):
         return {"x_pos": 8 * self.x, "y_pos": 0, "flag_get": self.x >= 8}  # 8 px a cell: one search key a cell
@@ -105,12 +133,6 @@ class Ledge:
         self.x += (0, 1, 3)[action]
         self.doomed = action == 2 and self.x >= 3
         return None, 0.0, self.x >= 8, False, self._info()
-
-    def snapshot(self):
-        return self.x, self.doomed
-
-    def restore(self, state):
-        self.x, self.doomed = state
 
 
 def test_when_every_line_dies_the_search_goes_back_to_the_states_its_beam_cut():
@@ -137,3 +159,49 @@ def test_a_castles_end_the_axe_counts_as_the_stages_end():
         assert terminated and info["flag_get"] and env.nes._is_world_over and 0x2D in env.nes._enemy_types
     finally:
         env.close()
+
+
+class Loop(StandIn):
+    """A stand-in for a maze (4-4's loops): two floors; walk (0) one cell, run (1) two cells on the lower floor and one
+    on the upper, climb (2) to the upper floor at cell 1 only (elsewhere it waits). Crossing cell 6 on the lower floor
+    loops Mario back to cell 1, a copy of the way he came; the flag at cell 10. Running on the lower floor is the
+    furthest right at every depth, so a beam that keeps the furthest right cuts the upper floor's line for ever."""
+
+    FIELDS = ("x", "floor")
+
+    def _info(self):
+        return {"x_pos": 64 * self.x, "y_pos": 32 * self.floor, "flag_get": self.x >= 10}  # two cells a CELL wide
+
+    def step(self, action):
+        before = self.x
+        if action == 0:
+            self.x += 1
+        elif action == 1:
+            self.x += 2 if self.floor == 0 else 1
+        elif self.x == 1:
+            self.floor = 1
+        if before < 6 <= self.x and self.floor == 0:
+            self.x = 1
+        return None, 0.0, self.x >= 10, False, self._info()
+
+
+def test_a_maze_that_loops_back_is_passed_by_a_state_a_cell_once_the_furthest_right_stalls():
+    macros = [(0, 1), (1, 1), (2, 1)]
+    furthest = search.search(Loop(), macros, beam=4, patience=None, max_depth=60)
+    assert furthest == search.Found([1, 1, 0], False, 60, 320, "depth")  # ran to cell 5, then every line looped
+    found = search.search(Loop(), macros, beam=4, patience=8, max_depth=60)
+    assert found.flag and found.stop == "flag" and found.cells_from == 12  # stalled at depth 11: cells from 12
+    env = Loop()
+    env.reset()
+    for a in found.actions:  # the path replays to the flag, over the upper floor past cell 6
+        _, _, done, _, info = env.step(a)
+    assert done and info["flag_get"] and env.floor == 1
+    assert search.search(Loop(), macros, beam=2, patience=8, max_depth=60).stop == "stalled"  # too narrow a beam
+
+
+def test_ranking_by_cells_takes_the_furthest_of_each_cell_first():
+    # (x_pos, state, path, y_pos); CELL is 128 x 32 pixels
+    children = [(300, "a", [], 0), (290, "b", [], 0), (260, "c", [], 64), (100, "d", [], 0), (50, "e", [], 0)]
+    assert [c[1] for c in search._rank(children, False)] == ["a", "b", "c", "d", "e"]
+    # cells (2, 0): a, b; (2, 2): c; (0, 0): d, e -> the first of each by their furthest x_pos, then the seconds
+    assert [c[1] for c in search._rank(children, True)] == ["a", "c", "d", "b", "e"]
