@@ -32,11 +32,14 @@ def plot_main(argv: list[str] | None = None) -> int:
                       "bin/evaluate.py --trace FILE.csv")
     mode.add_argument("--evals", action="store_true", help="the evaluation curve: win rate and mean max x_pos of "
                       "the evaluations during training (--eval-every) against agent steps, a line per variant")
+    mode.add_argument("--mosaic", action="store_true", help="the mosaic of greedy clears: a row of evenly spaced "
+                      "frames from each recording given (evaluate.py --record W-S.gif), labelled with its name")
+    parser.add_argument("--frames", type=int, default=4, help="with --mosaic: frames a row (default 4)")
     parser.add_argument("--until", type=int, metavar="STEPS", help="read the runs as if they had stopped at agent "
                         "step STEPS: only the episodes and evaluations logged by then (a longer run at 300k, say)")
     args = parser.parse_args(argv)
     name = ("deaths" if args.deaths else "curves" if args.curves else "trace" if args.trace else
-            "evals" if args.evals else "figure1")
+            "evals" if args.evals else "mosaic" if args.mosaic else "figure1")
     output = Path(args.output or f"{name}.png")
     if args.window is not None and args.window < 1:
         parser.error("--window must be >= 1")
@@ -44,6 +47,8 @@ def plot_main(argv: list[str] | None = None) -> int:
         parser.error(f"cannot write {output}: valid formats are .png, .pdf, .svg")
     if args.until is not None and (args.trace or args.until < 1):
         parser.error("--until must be >= 1 and reads run directories, not a --trace file")
+    if name == "mosaic":
+        return _mosaic(parser, [Path(p) for p in args.paths], output, args.frames)
     results = name == "deaths" and all(p.endswith(".json") for p in args.paths)
     if name not in ("figure1", "evals") and len(args.paths) != 1 and not results:
         parser.error(f"--{name} takes one path")
@@ -73,6 +78,23 @@ def plot_main(argv: list[str] | None = None) -> int:
     except FileError as e:
         return fail(str(e))
     print(f"wrote {output}")
+    return 0
+
+
+def _mosaic(parser, recordings: list[Path], output: Path, frames: int) -> int:
+    """bin/plot.py --mosaic: the cleared stages' recordings as one PNG (jax_mario.analysis.mosaic)."""
+    from jax_mario.analysis.mosaic import mosaic
+
+    if output.suffix.lower() != ".png" or frames < 1:
+        parser.error(f"--mosaic writes a .png (not {output.name}) of --frames >= 1 a row")
+    missing = [str(p) for p in recordings if not p.is_file()]
+    if missing:
+        return fail(f"{missing[0]}: no such recording (make one with bin/evaluate.py --record FILE.gif)")
+    try:
+        height, width = mosaic(recordings, output, frames)
+    except ValueError as e:
+        return fail(str(e))
+    print(f"wrote {output}: {len(recordings)} rows of {frames} frames, {width}x{height} pixels")
     return 0
 
 
