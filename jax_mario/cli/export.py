@@ -24,17 +24,19 @@ def export_main(argv: list[str] | None = None) -> int:
                         "(jax_mario.learner.ensemble)")
     parser.add_argument("--figures", nargs="+", metavar="EVAL.json", help="bin/evaluate.py --json results of "
                         "these very params (checked by their params_sha256) to record in the JSON beside them")
+    parser.add_argument("--float16", action="store_true", help="write the params at half precision, half the bytes "
+                        "(read back as float32; check the agent's figures on the file written)")
     parser.add_argument("--out", required=True, metavar="FILE.msgpack", help="where to write them")
     args = parser.parse_args(argv)
     if Path(args.out).suffix != ".msgpack":
         parser.error(f"invalid --out {args.out}: the params file's name ends in .msgpack")
     try:
         record = export(Path(args.run_dir), args.params, Path(args.out), [Path(p) for p in args.ensemble or ()],
-                        [Path(p) for p in args.figures or ()])
+                        [Path(p) for p in args.figures or ()], args.float16)
     except FileError as e:
         return fail(str(e))
     print(f"{args.out} (and {config_path(Path(args.out))}): {args.params} params of {args.run_dir}, "
           f"{record['model']['agent_steps']} agent steps"
           + (f", stacked with {len(args.ensemble)} more" if args.ensemble else "")
-          + (f", with {len(args.figures)} figures" if args.figures else ""))
+          + (", at float16" if args.float16 else "") + (f", with {len(args.figures)} figures" if args.figures else ""))
     return 0

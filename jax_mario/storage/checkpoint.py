@@ -26,7 +26,7 @@ import numpy as np
 from flax import serialization, traverse_util
 
 from jax_mario.learner.networks import head_of, init_params, stacked_members
-from jax_mario.storage import chunkstore
+from jax_mario.storage import chunkstore, half
 from jax_mario.storage.files import FileError, atomic_write
 
 FORMAT = 2  # 1: the arrays as npy files in the step directory, still read
@@ -108,11 +108,12 @@ def load_params(path: Path, num_actions: int | None = None, dueling: bool | None
     """Params saved by :func:`save_params`, checked against the Q-network they are for.
 
     The head (plain, or dueling as Wang et al. 2016) and the action count are read from
-    the file; ``num_actions`` and ``dueling``, when given, must match them. A stack of K params
+    the file; ``num_actions`` and ``dueling``, when given, must match them. Float16 params (``export.py
+    --float16``) are widened to float32 (jax_mario.storage.half). A stack of K params
     (a snapshot ensemble) loads as one, every array with a leading axis of K. Play either with
     ``jax_mario.learner.ensemble.q_values(params, obs)``.
     """
-    restored = _restore_msgpack(Path(path))
+    restored = half.widen(_restore_msgpack(Path(path)))
     try:
         found, found_dueling, features = head_of(restored)
         members = stacked_members(restored)

@@ -18,7 +18,7 @@ import shutil
 from pathlib import Path
 
 from jax_mario.config import Config
-from jax_mario.storage import rundir
+from jax_mario.storage import half, rundir
 from jax_mario.storage.files import FileError, atomic_write
 
 
@@ -77,12 +77,14 @@ def read_figures(paths, digest: str) -> list[dict]:
     return figures
 
 
-def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = (), figures: list[Path] = ()) -> dict:
+def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = (), figures: list[Path] = (),
+           float16: bool = False) -> dict:
     """Copy run ``which`` params (``last``, ``best`` or ``clear``) to ``out`` and write its config beside
     it; the record written. With ``ensemble``, params files of the same network (snapshots of the run),
     ``out`` is the stack of them all, run's first (jax_mario.learner.ensemble), and the record lists each with
     the evaluation row beside it, if any. With ``figures``, evaluate.py --json results of exactly these
-    params (:func:`read_figures`). FileError, with nothing written, when the run has no such params, a
+    params (:func:`read_figures`); with ``float16``, written at half precision (jax_mario.storage.half), the figures
+    then of the half-precision file. FileError, with nothing written, when the run has no such params, a
     member is another network or a figure is not of these params."""
     run_dir, out = Path(run_dir), Path(out)
     source = run_dir / rundir.PARAMS_FILES[which]
@@ -95,15 +97,19 @@ def export(run_dir: Path, which: str, out: Path, ensemble: list[Path] = (), figu
     steps = chosen["agent_steps"] if chosen else rundir.trained_so_far(run_dir)[0]
     record["model"] = {"run_dir": str(run_dir), "params": which, "agent_steps": steps, "chosen_by": chosen}
     # A plain export copies the file's bytes; only a stack to write or figures to check need the params.
-    params = load_policy(source, None, config.dueling, ensemble) if ensemble or figures else None
-    if figures:
-        record["model"]["figures"] = read_figures(figures, params_digest(params))
+    params = load_policy(source, None, config.dueling, ensemble) if ensemble or figures or float16 else None
+    if float16:
+        params = half.to_half(params)
+        record["model"]["dtype"] = "float16"
+    if figures:  # of the params as evaluate.py plays them: a half-precision file widened to float32
+        record["model"]["figures"] = read_figures(figures, params_digest(half.widen(params)))
     out.parent.mkdir(parents=True, exist_ok=True)
-    if ensemble:
+    if ensemble or float16:
         from jax_mario.storage.checkpoint import save_params
 
         save_params(out, params)
-        record["model"]["ensemble"] = [{"path": str(p), "chosen_by": _evaluation_row(Path(p))} for p in ensemble]
+        if ensemble:
+            record["model"]["ensemble"] = [{"path": str(p), "chosen_by": _evaluation_row(Path(p))} for p in ensemble]
     else:
         shutil.copyfile(source, out)
     atomic_write(config_path(out), json.dumps(record, indent=2).encode())
