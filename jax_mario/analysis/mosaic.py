@@ -2,12 +2,13 @@
 
 Each row is ``count`` frames evenly spaced through a recording (``bin/evaluate.py --episodes 1
 --epsilon 0 --record W-S.gif``), from the level start to the last frame at the flag or axe, with
-the recording's name in its corner, so that one image shows what each agent passes on its way.
+the stage its file names in its corner, so that one image shows what each agent passes on its way.
 Host-side numpy and OpenCV only.
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import cv2
@@ -49,7 +50,7 @@ def _label(frame: np.ndarray, text: str) -> np.ndarray:
 
 def read_row(recording: Path, count: int, scale: float = SCALE) -> list[np.ndarray]:
     """``count`` frames of a GIF or MP4 (:func:`pick`), RGB, scaled by ``scale``, the first labelled with the
-    file's stem. ValueError naming the file when it cannot be read."""
+    stage it names (``stage-1-3-greedy.gif``: 1-3) or else its stem. ValueError naming the file when it cannot be read."""
     import imageio.v3 as iio
 
     try:
@@ -59,7 +60,8 @@ def read_row(recording: Path, count: int, scale: float = SCALE) -> list[np.ndarr
     frames = frames[..., :3] if frames.ndim == 4 else np.repeat(frames[..., None], 3, axis=-1)
     row = [cv2.resize(np.ascontiguousarray(frames[i]), None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
            for i in pick(len(frames), count)]
-    row[0] = _label(row[0], Path(recording).stem)
+    stage = re.search(r"\d-\d", Path(recording).stem)
+    row[0] = _label(row[0], stage.group() if stage else Path(recording).stem)
     return row
 
 
