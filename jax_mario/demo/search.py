@@ -35,6 +35,7 @@ MACROS = ((("NOOP",), 3), (("right", "B"), 2), (("right",), 2), (("right", "A", 
           (("right", "A", "B"), 5), (("right", "A", "B"), 9), (("right", "A"), 6))
 BEAM = 24  # states kept at each depth of the search
 BACKTRACK = 20  # depths whose states below the beam's cut are kept, to go back to when every line dies
+LOOPED = 256  # x_pos pixels back within one macro, in the same room (MarioEnv's info "area"): a maze's loop
 CELL = (128, 32)  # x_pos and y_pos pixels a cell, in the search's second mode (half a screen wide, two blocks high)
 FORMAT = 1
 
@@ -70,7 +71,7 @@ def _expand(env, states: list, macros: list[tuple[int, int]]) -> list[list]:
 
 
 def _rank(children: list, cells: bool) -> list:
-    """The children (x_pos, state, path, y_pos) in the beam's order: furthest right first; with ``cells``, the
+    """The children (x_pos, state, path, y_pos, area) in the beam's order: furthest right first; with ``cells``, the
     furthest of each cell (:data:`CELL`) first, the cells by their furthest x_pos, then the second of each, and
     so on, so that a beam cut keeps lines at other heights and further back (a maze's loop sends every line
     at the wrong height back to a copy of the way it came; Ecoffet et al. 2021 keep one state a cell for the same
@@ -109,6 +110,9 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
     """A beam search over ``macros`` from the level start (or from the state after the agent
     actions ``start``, which the path returned begins with) to the flag, or as far as it gets.
 
+    A line that the stage sends back more than :data:`LOOPED` pixels within one macro without leaving its room
+    (a castle maze's loop: SMB checks Mario's height at a few pages of 4-4, 7-4 and 8-4 and sends him back
+    four pages when it is wrong) is dropped like one that died; a pipe, which changes the room, is not.
     When every line of the beam dies (states in the air over a pit outrank one waiting at its edge),
     it goes back to the states the beam cut at the latest of the last ``backtrack`` depths, the
     next ``beam`` in rank. When the furthest x_pos has not grown for ``patience`` depths (a maze
@@ -130,7 +134,7 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
         if terminated or truncated:  # the start itself ends the episode: at the flag, or no way on
             return Found(list(start), bool(info["flag_get"]), 0, int(info["x_pos"]),
                          "flag" if info["flag_get"] else "dead end")
-    frontier = [(int(info["x_pos"]), envs[0].snapshot(), list(start or ()), int(info["y_pos"]))]
+    frontier = [(int(info["x_pos"]), envs[0].snapshot(), list(start or ()), int(info["y_pos"]), info.get("area"))]
     best, best_depth, stop, depth, spares, cells_from = frontier[0], 0, "depth", 0, [], 0
     began = time.perf_counter()
     with ThreadPoolExecutor(max_workers=len(envs)) as pool:
@@ -146,8 +150,10 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
                     if after is None:
                         return Found(path, True, depth, int(info["x_pos"]), "flag", cells_from)
                     x, y = int(info["x_pos"]), int(info["y_pos"])
+                    if x < parent[0] - LOOPED and info.get("area") == parent[4]:
+                        continue  # the maze looped this line back to a copy of the way it came: dropped, like a death
                     if (x // 8, y // 16) not in children:
-                        children[(x // 8, y // 16)] = (x, after, path, y)
+                        children[(x // 8, y // 16)] = (x, after, path, y, info.get("area"))
             ranked = _rank(list(children.values()), cells_from > 0)
             if ranked:
                 if ranked[beam:] and backtrack:

@@ -56,6 +56,11 @@ class Snapshot:
     last_byte: int = 0  # the buttons of the last frame, which sticky actions repeat
 
 
+# AreaType, AreaPointer and the entrance page and control bytes of SMB's RAM: the room Mario is in. A pipe or a
+# warp changes them; a castle maze's loop (the game's loop command, 4-4, 7-4, 8-4) sends him back in the same room.
+AREA = (0x074E, 0x0750, 0x0751, 0x0752)
+
+
 def x_position(ram) -> int:
     """Mario's level x: the page byte (0x6D) times 256 plus the x on the page (0x86), as gym-super-mario-bros
     reads it, but the page read as signed: in 4-4 the package's unsigned read gave the search x_pos 65,535
@@ -170,6 +175,7 @@ class MarioEnv(gym.Env):
             "is_dead": nes._is_dead,
             "world": nes._world,
             "stage": nes._stage,
+            "area": tuple(int(nes.ram[a]) for a in AREA),
             "reward": reward,
             "reward_unclipped": unclipped,
             "frames": frames,

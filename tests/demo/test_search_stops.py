@@ -205,3 +205,34 @@ def test_ranking_by_cells_takes_the_furthest_of_each_cell_first():
     assert [c[1] for c in search._rank(children, False)] == ["a", "b", "c", "d", "e"]
     # cells (2, 0): a, b; (2, 2): c; (0, 0): d, e -> the first of each by their furthest x_pos, then the seconds
     assert [c[1] for c in search._rank(children, True)] == ["a", "c", "d", "b", "e"]
+
+
+class Rooms(StandIn):
+    """A stand-in for a pipe and a maze's loop, both of which send x_pos back to 0: walk (0) one cell of 128 px;
+    at cell 3 either action enters; with ``pipe`` Mario comes out at x_pos 0 of another room (its "area"), whose
+    cell 2 is the flag, else at x_pos 0 of the same room, looped back to the way he came."""
+
+    FIELDS = ("x", "room")
+
+    def __init__(self, pipe: bool):
+        self.pipe = pipe
+
+    def _info(self):
+        return {"x_pos": 128 * self.x, "y_pos": 0, "flag_get": self.room == 1 and self.x >= 2, "area": (self.room,)}
+
+    def step(self, action):
+        if self.x == 3 and self.room == 0:
+            self.x, self.room = 0, int(self.pipe)
+        else:
+            self.x += 1
+        info = self._info()
+        return None, 0.0, info["flag_get"], False, info
+
+
+def test_a_line_the_maze_loops_back_in_the_same_room_is_dropped_and_a_pipe_to_another_room_is_not():
+    macros = [(0, 1), (1, 1)]
+    assert search.search(Rooms(pipe=True), macros, beam=1, patience=None) == \
+        search.Found([0, 0, 0, 0, 0, 0], True, 6, 256, "flag")  # through the pipe (x_pos 384 -> 0) to the flag
+    # Every line at cell 3 is looped 384 px back in its room: dropped, as if Mario died there, so no line is left
+    assert search.search(Rooms(pipe=False), macros, beam=1, patience=None) == \
+        search.Found([0, 0, 0], False, 4, 384, "dead end")
