@@ -77,7 +77,7 @@ def _rank(children: list, cells: bool) -> list:
     at the wrong height back to a copy of the way it came; Ecoffet et al. 2021 keep one state a cell for the same
     reason)."""
     ranked = sorted(children, key=lambda c: c[0], reverse=True)
-    if not cells:
+    if not cells or not ranked:
         return ranked
     by_cell: dict = {}
     for c in ranked:

@@ -205,6 +205,7 @@ def test_ranking_by_cells_takes_the_furthest_of_each_cell_first():
     assert [c[1] for c in search._rank(children, False)] == ["a", "b", "c", "d", "e"]
     # cells (2, 0): a, b; (2, 2): c; (0, 0): d, e -> the first of each by their furthest x_pos, then the seconds
     assert [c[1] for c in search._rank(children, True)] == ["a", "c", "d", "b", "e"]
+    assert search._rank([], True) == [] == search._rank([], False)  # every line died: the backtrack's turn
 
 
 class Rooms(StandIn):
