@@ -67,13 +67,13 @@ def _play(env, snapshot, macro) -> tuple[dict | None, object, int]:
 
 def _expand(env, states: list, macros: list[tuple[int, int]]) -> list[list]:
     """Every macro from every state, on one environment: for each state, each macro's ``_play``."""
-    return [[_play(env, state[1], macro) for macro in macros] for state in states]
+    return [[_play(env, line[1], macro) for macro in macros] for line in states]
 
 
 def _rank(children: list, cells: bool) -> list:
-    """The children (x_pos, state, path, y_pos, area) in the beam's order: furthest right first; with ``cells``, the
-    furthest of each cell (:data:`CELL`) first, the cells by their furthest x_pos, then the second of each, and
-    so on, so that a beam cut keeps lines at other heights and further back (a maze's loop sends every line
+    """The children (:class:`Line`) in the beam's order: furthest progress first; with ``cells``, the furthest of
+    each cell (:data:`CELL`, of progress and y_pos) first, the cells by their furthest progress, then the second of
+    each, and so on, so that a beam cut keeps lines at other heights and further back (a maze's loop sends every line
     at the wrong height back to a copy of the way it came; Ecoffet et al. 2021 keep one state a cell for the same
     reason)."""
     ranked = sorted(children, key=lambda c: c[0], reverse=True)
@@ -84,6 +84,31 @@ def _rank(children: list, cells: bool) -> list:
         by_cell.setdefault((c[0] // CELL[0], c[3] // CELL[1]), []).append(c)
     rounds = [[cell[i] for cell in by_cell.values() if i < len(cell)] for i in range(max(map(len, by_cell.values())))]
     return [c for r in rounds for c in r]
+
+
+class Line(NamedTuple):
+    """A line of the beam: its progress (x_pos, plus what the rooms it left had added), save state, agent actions,
+    y_pos, room (MarioEnv's info "area") and x_pos."""
+
+    progress: int
+    state: object
+    path: list
+    y: int
+    area: object
+    x: int
+
+
+def _child(parent: Line, info: dict, state, path: list) -> Line | None:
+    """The line after a macro from ``parent``: its progress grows with x_pos in the same room, and by a pixel
+    through a pipe or warp into another room (whose x_pos starts anew: 1-2's exit pipe goes from 2,656 to 0);
+    None for a line sent back over :data:`LOOPED` pixels in the same room, a castle maze's loop (SMB checks
+    Mario's height at a few pages of 4-4, 7-4 and 8-4, and sends him back four pages when it is wrong)."""
+    x, y, area = int(info["x_pos"]), int(info["y_pos"]), info.get("area")
+    if area != parent.area:
+        return Line(parent.progress + max(x - parent.x, 1), state, path, y, area, x)
+    if x < parent.x - LOOPED:
+        return None
+    return Line(parent.progress + x - parent.x, state, path, y, area, x)
 
 
 class Found(NamedTuple):
@@ -110,9 +135,8 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
     """A beam search over ``macros`` from the level start (or from the state after the agent
     actions ``start``, which the path returned begins with) to the flag, or as far as it gets.
 
-    A line that the stage sends back more than :data:`LOOPED` pixels within one macro without leaving its room
-    (a castle maze's loop: SMB checks Mario's height at a few pages of 4-4, 7-4 and 8-4 and sends him back
-    four pages when it is wrong) is dropped like one that died; a pipe, which changes the room, is not.
+    Lines are ranked by their progress (:func:`_child`): x_pos, carried on through pipes into other rooms; a
+    line a maze loops back is dropped like one that died.
     When every line of the beam dies (states in the air over a pit outrank one waiting at its edge),
     it goes back to the states the beam cut at the latest of the last ``backtrack`` depths, the
     next ``beam`` in rank. When the furthest x_pos has not grown for ``patience`` depths (a maze
@@ -134,7 +158,8 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
         if terminated or truncated:  # the start itself ends the episode: at the flag, or no way on
             return Found(list(start), bool(info["flag_get"]), 0, int(info["x_pos"]),
                          "flag" if info["flag_get"] else "dead end")
-    frontier = [(int(info["x_pos"]), envs[0].snapshot(), list(start or ()), int(info["y_pos"]), info.get("area"))]
+    x = int(info["x_pos"])
+    frontier = [Line(x, envs[0].snapshot(), list(start or ()), int(info["y_pos"]), info.get("area"), x)]
     best, best_depth, stop, depth, spares, cells_from = frontier[0], 0, "depth", 0, [], 0
     began = time.perf_counter()
     with ThreadPoolExecutor(max_workers=len(envs)) as pool:
@@ -146,14 +171,13 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
                 for macro, (info, after, steps) in zip(macros, played[k % len(envs)][k // len(envs)]):
                     if info is None:
                         continue
-                    path = parent[2] + [macro[0]] * steps
+                    path = parent.path + [macro[0]] * steps
                     if after is None:
                         return Found(path, True, depth, int(info["x_pos"]), "flag", cells_from)
-                    x, y = int(info["x_pos"]), int(info["y_pos"])
-                    if x < parent[0] - LOOPED and info.get("area") == parent[4]:
-                        continue  # the maze looped this line back to a copy of the way it came: dropped, like a death
-                    if (x // 8, y // 16) not in children:
-                        children[(x // 8, y // 16)] = (x, after, path, y, info.get("area"))
+                    child = _child(parent, info, after, path)
+                    key = (child.area, child.x // 8, child.y // 16) if child else None
+                    if child and key not in children:
+                        children[key] = child
             ranked = _rank(list(children.values()), cells_from > 0)
             if ranked:
                 if ranked[beam:] and backtrack:
@@ -166,10 +190,10 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
                 stop = "dead end"
                 break
             frontier = ranked[:beam]
-            if frontier[0][0] > best[0]:
+            if frontier[0].progress > best.progress:
                 best, best_depth = frontier[0], depth
             if progress is not None and depth % 20 == 0:
-                progress(f"search: depth {depth}, x_pos {frontier[0][0]} (furthest {best[0]})")
+                progress(f"search: depth {depth}, x_pos {frontier[0].x} (furthest {best.x})")
             if patience is not None and depth - best_depth >= patience:
                 if cells_from:
                     stop = "stalled"
@@ -178,7 +202,7 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
             if max_seconds is not None and time.perf_counter() - began > max_seconds:
                 stop = "time"
                 break
-    return Found(best[2], False, depth, best[0], stop, cells_from)
+    return Found(best.path, False, depth, best.x, stop, cells_from)
 
 
 @dataclass(frozen=True)

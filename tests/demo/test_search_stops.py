@@ -237,3 +237,13 @@ def test_a_line_the_maze_loops_back_in_the_same_room_is_dropped_and_a_pipe_to_an
     # Every line at cell 3 is looped 384 px back in its room: dropped, as if Mario died there, so no line is left
     assert search.search(Rooms(pipe=False), macros, beam=1, patience=None) == \
         search.Found([0, 0, 0], False, 4, 384, "dead end")
+
+
+def test_a_lines_progress_goes_on_through_a_pipe_and_a_loop_drops_it():
+    parent = search.Line(3000, "s", [1], 79, (2, 37), 2656)  # 1-2 before its exit pipe, 344 px of earlier rooms
+    pipe = search._child(parent, {"x_pos": 0, "y_pos": 79, "area": (1, 37)}, "t", [1, 1])
+    assert (pipe.progress, pipe.x, pipe.area, pipe.path) == (3001, 0, (1, 37), [1, 1])  # a pixel ahead, x_pos anew
+    after = search._child(pipe, {"x_pos": 2872, "y_pos": 79, "area": (1, 37)}, "u", [1, 1, 1])
+    assert after.progress == 3001 + 2872
+    assert search._child(parent, {"x_pos": 2600, "y_pos": 79, "area": (2, 37)}, "v", []).progress == 2944
+    assert search._child(parent, {"x_pos": 1056, "y_pos": 79, "area": (2, 37)}, "w", []) is None  # looped back
