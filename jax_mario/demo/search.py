@@ -73,7 +73,8 @@ def _expand(env, states: list, macros: list[tuple[int, int]]) -> list[list]:
 def _rank(children: list, cells: bool) -> list:
     """The children (:class:`Line`) in the beam's order: furthest progress first; with ``cells``, the furthest of
     each cell (:data:`CELL`, of progress and y_pos) first, the cells by their furthest progress, then the second of
-    each, and so on, so that a beam cut keeps lines at other heights and further back (a maze's loop sends every line
+    each, and so on, so that a beam cut keeps lines at other heights, further back and standing (Mario waiting
+    at a gap's edge for a lift shares no cell with the lines that jumped off it) (a maze's loop sends every line
     at the wrong height back to a copy of the way it came; Ecoffet et al. 2021 keep one state a cell for the same
     reason)."""
     ranked = sorted(children, key=lambda c: c[0], reverse=True)
@@ -81,14 +82,14 @@ def _rank(children: list, cells: bool) -> list:
         return ranked
     by_cell: dict = {}
     for c in ranked:
-        by_cell.setdefault((c[0] // CELL[0], c[3] // CELL[1]), []).append(c)
+        by_cell.setdefault((c.progress // CELL[0], c.y // CELL[1], c.ground), []).append(c)
     rounds = [[cell[i] for cell in by_cell.values() if i < len(cell)] for i in range(max(map(len, by_cell.values())))]
     return [c for r in rounds for c in r]
 
 
 class Line(NamedTuple):
     """A line of the beam: its progress (x_pos, plus what the rooms it left had added), save state, agent actions,
-    y_pos, room (MarioEnv's info "area") and x_pos."""
+    y_pos, room (MarioEnv's info "area"), x_pos and whether Mario stands on the ground (MarioEnv's "on_ground")."""
 
     progress: int
     state: object
@@ -96,6 +97,7 @@ class Line(NamedTuple):
     y: int
     area: object
     x: int
+    ground: object = None
 
 
 def _child(parent: Line, info: dict, state, path: list) -> Line | None:
@@ -103,12 +105,12 @@ def _child(parent: Line, info: dict, state, path: list) -> Line | None:
     through a pipe or warp into another room (whose x_pos starts anew: 1-2's exit pipe goes from 2,656 to 0);
     None for a line sent back over :data:`LOOPED` pixels in the same room, a castle maze's loop (SMB checks
     Mario's height at a few pages of 4-4, 7-4 and 8-4, and sends him back four pages when it is wrong)."""
-    x, y, area = int(info["x_pos"]), int(info["y_pos"]), info.get("area")
+    x, y, area, ground = int(info["x_pos"]), int(info["y_pos"]), info.get("area"), info.get("on_ground")
     if area != parent.area:
-        return Line(parent.progress + max(x - parent.x, 1), state, path, y, area, x)
+        return Line(parent.progress + max(x - parent.x, 1), state, path, y, area, x, ground)
     if x < parent.x - LOOPED:
         return None
-    return Line(parent.progress + x - parent.x, state, path, y, area, x)
+    return Line(parent.progress + x - parent.x, state, path, y, area, x, ground)
 
 
 class Found(NamedTuple):
@@ -159,7 +161,8 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
             return Found(list(start), bool(info["flag_get"]), 0, int(info["x_pos"]),
                          "flag" if info["flag_get"] else "dead end")
     x = int(info["x_pos"])
-    frontier = [Line(x, envs[0].snapshot(), list(start or ()), int(info["y_pos"]), info.get("area"), x)]
+    frontier = [Line(x, envs[0].snapshot(), list(start or ()), int(info["y_pos"]), info.get("area"), x,
+                     info.get("on_ground"))]
     best, best_depth, stop, depth, spares, cells_from = frontier[0], 0, "depth", 0, [], 0
     began = time.perf_counter()
     with ThreadPoolExecutor(max_workers=len(envs)) as pool:

@@ -165,6 +165,7 @@ class MarioEnv(gym.Env):
             "x_pos": self._x,
             "x_pos_max": self._x_max,
             "y_pos": nes._y_position,
+            "on_ground": int(nes.ram[0x001D]) == 0,  # Player_State: 0 on the ground, 1 jumping, 2 falling, 3 climbing
             "time": self._time,
             "flag_get": nes._flag_get,
             "life": nes._life,

@@ -200,11 +200,15 @@ def test_a_maze_that_loops_back_is_passed_by_a_state_a_cell_once_the_furthest_ri
 
 
 def test_ranking_by_cells_takes_the_furthest_of_each_cell_first():
-    # (x_pos, state, path, y_pos); CELL is 128 x 32 pixels
-    children = [(300, "a", [], 0), (290, "b", [], 0), (260, "c", [], 64), (100, "d", [], 0), (50, "e", [], 0)]
+    # Lines (progress, state, path, y_pos, room, x_pos, on the ground); CELL is 128 x 32 pixels
+    children = [search.Line(x, state, [], y, None, x, True) for x, state, y in
+                ((300, "a", 0), (290, "b", 0), (260, "c", 64), (100, "d", 0), (50, "e", 0))]
     assert [c[1] for c in search._rank(children, False)] == ["a", "b", "c", "d", "e"]
     # cells (2, 0): a, b; (2, 2): c; (0, 0): d, e -> the first of each by their furthest x_pos, then the seconds
     assert [c[1] for c in search._rank(children, True)] == ["a", "c", "d", "b", "e"]
+    # b standing and a in the air share no cell: b is kept in the first round
+    b_stands = [c._replace(ground=c.state != "a") for c in children]
+    assert [c[1] for c in search._rank(b_stands, True)] == ["a", "b", "c", "d", "e"]
     assert search._rank([], True) == [] == search._rank([], False)  # every line died: the backtrack's turn
 
 
