@@ -39,14 +39,15 @@ PY
 # must end within one session (~100 agent steps/s here: 1M takes ~3 h, more than a session holds).
 # (A 1M job after it, to be SIGTERM'd at the session's end, was dropped: its checkpoint would most likely be lost
 # with the VM, and the CPU went to this session's evaluations; results/robust/COMMANDS.md 15:10.)
-# The recipe on a second seed (issue 37 asks for 2 of seeds 0-2), with the online params' moving average kept
-# (--average-updates 1000, ~4,000 agent steps: it changes neither training nor evaluations, tested), and the
-# evaluations' epsilon episodes under sticky actions so that the best snapshot is chosen for play off the path.
-TE=~/runs/flag-tepsilon
-C7=$(tree 37e8949)
-for T in 300000 500000; do
-  job flag-tepsilon-$T-seed1 $C7 $TE/seed1-$T.json $TE/seed1.log \
-    bin/bench.py learn --preset flag --seeds 1 --total-steps $T --target-epsilon 0.05 --average-updates 1000 \
-    --eval-sticky 0.25 --keep-clears --run-root $TE --no-progress --json
+# Earlier: flag-tepsilon-seed1 to 300k and 500k (37e8949), done 2026-12-24 session 2; see git history.
+# 2026-12-24, session 5: the VM outlived a session for the first time, so the 1M re-make goes on across sessions
+# (SIGTERM'd at each session's end, resumed by rerunning this queue; a lost VM costs the run, never the record).
+# The flag preset, seed 0, as flag-eval-seed0 (the 66 % run whose params were lost), with every greedy clear kept
+# (--keep-clears) for the snapshot ensemble and for shipping; 500k first so that its fresh figures exist on the way.
+F1=~/runs/flag-1m
+C8=$(tree e58cf51)
+for T in 500000 1000000; do
+  job flag-1m-$T-seed0 $C8 $F1/seed0-$T.json $F1/seed0.log \
+    bin/bench.py learn --preset flag --seeds 0 --total-steps $T --keep-clears --run-root $F1 --no-progress --json
 done
 echo "queue: all done"
