@@ -69,7 +69,7 @@ def plan_seeds(preset: str | None, total_steps: int, overrides: dict, seeds: lis
 
 def train_seed(run: SeedRun, preset: str | None, progress=print, progress_bar: bool = True) -> bool:
     """Train (or continue) one seed's run to its budget; False when a signal stopped it first."""
-    from jax_mario.demo.search import DemoError
+    from jax_mario.demo.cache import DemoError
     from jax_mario.envs.actors import ActorError
     from jax_mario.storage.files import FileError
     from jax_mario.training.trainer import Trainer
@@ -185,7 +185,7 @@ def demo_figures(config: Config, run_dir: Path, during: dict | None) -> dict | N
     issue's clock starts before the search)."""
     if config.demo != "search" or config.env == "corridor":
         return None
-    from jax_mario.demo.search import cache_path, read_demo
+    from jax_mario.demo.cache import cache_path, read_demo
     from jax_mario.training.build import demo_cache
 
     demo = read_demo(cache_path(demo_cache(run_dir), config.world, config.stage, config.actions, config.frame_skip,

@@ -37,7 +37,7 @@ def parse_stages(items: list[str]) -> list[tuple[int, int]]:
 def search_stages(stages: list[tuple[int, int]], cache_dir: Path, max_seconds: float, progress=print,
                   actions: str = "paper", reward: str = "paper", frame_skip: int = 4) -> list[dict]:
     """Each stage's search (cached in ``cache_dir``), one row a stage, in order."""
-    from jax_mario.demo.search import cached_demo, demo_summary
+    from jax_mario.demo.cache import cached_demo, demo_summary
 
     rows = []
     for world, stage in stages:

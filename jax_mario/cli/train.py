@@ -64,7 +64,7 @@ def train_main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         parser.error(str(e))
 
-    from jax_mario.demo.search import DemoError
+    from jax_mario.demo.cache import DemoError
     from jax_mario.training.devices import reserve_acting_device
     from jax_mario.training.trainer import Trainer
 

@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jax_mario.demo.search import Demo, cache_path, macros_for, search
+from jax_mario.demo.cache import Demo, cache_path
+from jax_mario.demo.search import macros_for, search
 from jax_mario.envs.mario import make_env
 
 FORMAT = 1

@@ -10,24 +10,18 @@ Go-Explore's cells of position). The search runs
 on the training run's own environment (action set, frame skip, reward), through its save
 states (``MarioEnv.snapshot``), so the path it returns is a list of the run's agent actions
 that replays exactly from the level start. The level strip of the death map
-(jax_mario.analysis.levelmap) is drawn along the same search.
-
-A search takes minutes, so :func:`cached_demo` keeps each demonstration as JSON, keyed by
-world, stage, action set, frame skip and reward.
+(jax_mario.analysis.levelmap) is drawn along the same search. What a search found becomes a
+demonstration, kept per stage, in jax_mario.demo.cache; a wider beam from where the furthest line last
+stood, the search's last try on a stage, is jax_mario.demo.widen.
 """
 
 from __future__ import annotations
 
-import json
-import os
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import NamedTuple
 
 from jax_mario.envs.actions import ACTION_SETS
-from jax_mario.envs.mario import make_env
 
 # (buttons, agent steps held): wait, run, walk, run-jumps of three heights, a walking jump. A set
 # without one of these buttons combinations (the paper's has no right+B) searches without that macro.
@@ -37,12 +31,6 @@ BEAM = 24  # states kept at each depth of the search
 BACKTRACK = 20  # depths whose states below the beam's cut are kept, to go back to when every line dies
 LOOPED = 256  # x_pos pixels back within one macro, in the same room (MarioEnv's info "area"): a maze's loop
 CELL = (128, 32)  # x_pos and y_pos pixels a cell, in the search's second mode (half a screen wide, two blocks high)
-FORMAT = 1
-
-
-class DemoError(RuntimeError):
-    """No demonstration to train with (the search did not reach the flag, or the run's pipeline does
-    not replay it there); one line."""
 
 
 def macros_for(action_set: str) -> list[tuple[int, int]]:
@@ -206,116 +194,3 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
                 stop = "time"
                 break
     return Found(best.path, False, depth, best.x, stop, cells_from)
-
-
-@dataclass(frozen=True)
-class Demo:
-    """A demonstration: the agent actions from the level start, and the x_pos and reward after each."""
-
-    world: int
-    stage: int
-    actions_set: str
-    frame_skip: int
-    reward: str
-    actions: list
-    x_pos: list
-    rewards: list
-    flag: bool
-    search_seconds: float
-    repairs: tuple = ()  # jax_mario.demo.repairs.Repair, with --demo-repairs (kept in a cache of their own)
-    depth: int = 0  # the search's depths and why it stopped (Found.stop; "" in caches made before 2026-12-24)
-    stop: str = ""
-    cells_from: int = 0  # the depth from which it kept a state a cell (Found.cells_from; 0: it never stalled)
-
-    def __len__(self) -> int:
-        return len(self.actions)
-
-
-def replay(env, actions: list[int]) -> tuple[list[int], list[float], bool]:
-    """Play ``actions`` from the level start: the x_pos and reward after each, and whether the last
-    step reached the flag. ValueError if the episode ends before the last action."""
-    env.reset()
-    xs, rewards, flag = [], [], False
-    for t, a in enumerate(actions):
-        _, r, terminated, truncated, info = env.step(int(a))
-        xs.append(int(info["x_pos"]))
-        rewards.append(float(r))
-        flag = bool(info["flag_get"])
-        if (terminated or truncated) and t != len(actions) - 1:
-            raise ValueError(f"the demonstration's episode ended at step {t + 1} of {len(actions)}")
-    return xs, rewards, flag
-
-
-def find_demo(world: int = 1, stage: int = 1, actions: str = "paper", reward: str = "paper", frame_skip: int = 4,
-              max_depth: int = 400, progress=None, patience: int | None = PATIENCE,
-              max_seconds: float | None = MAX_SECONDS) -> Demo:
-    """Search world-stage with the run's action set, frame skip and reward; the path (to the flag, or
-    to the furthest state reached) as a :class:`Demo`, whose ``stop`` says why the search ended."""
-    envs = [make_env(world, stage, actions, reward, frame_skip) for _ in range(os.cpu_count() or 1)]
-    try:
-        start = time.perf_counter()
-        found = search(envs, macros_for(actions), max_depth, progress=progress, patience=patience,
-                       max_seconds=max_seconds)
-        seconds = time.perf_counter() - start
-        xs, rewards, flag = replay(envs[0], found.actions)
-    finally:
-        for env in envs:
-            env.close()
-    return Demo(world, stage, actions, frame_skip, reward, found.actions, xs, rewards, flag, round(seconds, 3),
-                depth=found.depth, stop=found.stop, cells_from=found.cells_from)
-
-
-def demo_summary(demo: Demo) -> str:
-    """One line on where a demonstration's search ended, for a log or an error."""
-    if demo.flag:
-        return f"reached the flag in {len(demo)} agent steps ({demo.depth} depths, {demo.search_seconds:.0f} s)"
-    why = {"stalled": "stalled: its furthest x_pos stopped growing", "time": "out of time", "depth": "its depth limit",
-           "dead end": "every line died"}.get(demo.stop, "stopped")
-    if demo.cells_from:
-        why += f", a state a cell from depth {demo.cells_from}"
-    return (f"found no way to the flag: furthest x_pos {max(demo.x_pos, default=0)} after {demo.depth} depths "
-            f"and {demo.search_seconds:.0f} s ({why})")
-
-
-def cache_path(cache_dir: Path, world: int, stage: int, actions: str, frame_skip: int, reward: str) -> Path:
-    return Path(cache_dir) / f"demo-{world}-{stage}-{actions}-skip{frame_skip}-{reward}.json"
-
-
-def read_demo(path: Path) -> Demo | None:
-    """The demonstration kept at ``path`` by :func:`cached_demo`; None if there is none (or of another format)."""
-    path = Path(path)
-    if not path.exists():
-        return None
-    saved = json.loads(path.read_text())
-    return Demo(**saved) if saved.pop("format", None) == FORMAT else None
-
-
-def cached_demo(cache_dir: Path, world: int = 1, stage: int = 1, actions: str = "paper", reward: str = "paper",
-                frame_skip: int = 4, progress=None, max_seconds: float | None = MAX_SECONDS) -> tuple[Demo, bool]:
-    """:func:`find_demo`, made once and kept as JSON in ``cache_dir``; (the demo, whether it was cached). A search
-    that found no path is kept too, with where and why it stopped: the stage is not searched again, unless the
-    search was cut by its time limit or stalled before it had its second mode (``cells_from`` 0)."""
-    path = cache_path(cache_dir, world, stage, actions, frame_skip, reward)
-    saved = read_demo(path)
-    # A search cut by its time limit is searched again with a longer one, and one that stalled before the search had
-    # its second mode (cells_from 0) again; every other is final.
-    longer = saved is not None and (max_seconds is None or max_seconds > saved.search_seconds)
-    old_stall = saved is not None and saved.stop == "stalled" and not saved.cells_from
-    again = (saved is not None and saved.stop == "time" and longer) or old_stall
-    if saved is not None and not again:
-        return saved, True
-    demo = find_demo(world, stage, actions, reward, frame_skip, progress=progress, max_seconds=max_seconds)
-    write_demo(cache_dir, demo)
-    return demo, False
-
-
-def write_demo(cache_dir: Path, demo: Demo) -> Path:
-    """Keep ``demo`` in ``cache_dir`` as :func:`read_demo` reads it (without its repairs, which keep a cache of
-    their own); the file's path."""
-    from jax_mario.storage.files import atomic_write
-
-    path = cache_path(cache_dir, demo.world, demo.stage, demo.actions_set, demo.frame_skip, demo.reward)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    kept = {k: v for k, v in asdict(demo).items() if k != "repairs"}
-    atomic_write(path, json.dumps({"format": FORMAT, **kept}).encode())
-    return path

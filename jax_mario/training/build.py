@@ -8,7 +8,7 @@ import dataclasses
 from pathlib import Path
 
 from jax_mario.config import Config
-from jax_mario.demo.search import Demo, DemoError, cached_demo, demo_summary
+from jax_mario.demo.cache import Demo, DemoError, cached_demo, demo_summary
 from jax_mario.envs.actions import ACTION_SETS
 from jax_mario.envs.corridor import ACTIONS as CORRIDOR_ACTIONS
 from jax_mario.envs.corridor import Corridor

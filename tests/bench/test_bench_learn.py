@@ -17,7 +17,7 @@ from jax_mario.bench.runs import parse_seeds
 from jax_mario.cli.bench import main as bench_main
 from jax_mario.cli.compare import main as compare_main
 from jax_mario.config import Config
-from jax_mario.demo.search import cache_path, read_demo
+from jax_mario.demo.cache import cache_path, read_demo
 from jax_mario.training.build import demo_cache
 
 DEMO_1_1 = Path(__file__).resolve().parents[1] / "data" / "demo-1-1-paper-skip4-paper.json"

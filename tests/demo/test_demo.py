@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jax_mario.config import Config
-from jax_mario.demo import search
+from jax_mario.demo import cache, search
 from jax_mario.envs.mario import ACTION_SETS, make_env
 from jax_mario.learner.updates import (
     create_state,
@@ -81,7 +81,7 @@ def test_a_short_search_is_deterministic_on_any_number_of_threads_and_replays_ex
         # are a repeat's determinism and the thread count's irrelevance at once.
         path, flag, depth, furthest, stop, _ = search.search(envs[0], search.macros_for("paper"), max_depth=4, beam=8)
         threaded = search.search(envs, search.macros_for("paper"), max_depth=4, beam=8).actions
-        xs, rewards, _ = search.replay(envs[0], path)
+        xs, rewards, _ = cache.replay(envs[0], path)
     finally:
         for env in envs:
             env.close()
@@ -94,13 +94,13 @@ DATA = Path(__file__).resolve().parents[1] / "data"  # the search's 1-1 demonstr
 
 
 def test_the_cached_demonstration_replays_to_the_flag_through_the_flag_presets_pipeline():
-    found, cached = search.cached_demo(DATA, 1, 1, "paper", "paper", 4)
+    found, cached = cache.cached_demo(DATA, 1, 1, "paper", "paper", 4)
     assert cached and found.flag and len(found) == 304 and found.x_pos[-1] >= 3150
     assert (found.depth, found.stop) == (0, "")  # a cache made before the search said why it stopped
     config = Config(**apply_preset("flag", {}))  # its stall truncation (100 steps) too
     env = make_environment(config)
     try:
-        xs, rewards, flag = search.replay(env, found.actions)
+        xs, rewards, flag = cache.replay(env, found.actions)
         store = fill_store(env, found.actions, 0, config.n_step, config.gamma)
         # The search's last macro reached the flag before its end: the path stops there.
         env.reset()

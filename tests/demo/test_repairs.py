@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jax_mario.config import Config
-from jax_mario.demo import repairs, search
+from jax_mario.demo import cache, repairs, search
 from jax_mario.envs.mario import make_env
 from jax_mario.presets import apply_preset
 from jax_mario.replay.demonstration import fill_store
@@ -19,7 +19,7 @@ DATA = Path(__file__).resolve().parents[1] / "data"  # the search's 304-step dem
 
 @pytest.fixture(scope="module")
 def shown():
-    found, cached = search.cached_demo(DATA, 1, 1, "paper", "paper", 4)
+    found, cached = cache.cached_demo(DATA, 1, 1, "paper", "paper", 4)
     assert cached and len(found) == 304
     return found
 
@@ -61,7 +61,7 @@ def test_a_repair_reaches_the_flag_from_one_wrong_action_on_the_emulator(shown, 
     assert repair.actions[280] == repair.wrong != shown.actions[280]
     env = make_env(1, 1, "paper", "paper", 4)
     try:
-        xs, _, flag = search.replay(env, repair.actions)
+        xs, _, flag = cache.replay(env, repair.actions)
     finally:
         env.close()
     assert flag and xs[-1] >= 3150
@@ -94,7 +94,7 @@ def test_repairs_are_cached_beside_the_demonstration_and_only_for_it(shown, repa
     got, cached = repairs.cached_repairs(tmp_path, shown, 1)
     assert cached and got == [repair]
     assert repairs.read_cached(path, shown, seed=1) is None  # other draws
-    other = search.Demo(**{**shown.__dict__, "actions": shown.actions[:-1] + [0]})
+    other = cache.Demo(**{**shown.__dict__, "actions": shown.actions[:-1] + [0]})
     assert repairs.read_cached(path, other, seed=0) is None  # another demonstration
 
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from jax_mario.config import Config
-from jax_mario.demo import search
-from jax_mario.demo.search import Demo, DemoError, demo_summary
+from jax_mario.demo import cache, search
+from jax_mario.demo.cache import Demo, DemoError, demo_summary
 from jax_mario.envs.mario import make_env, x_position
 from jax_mario.presets import apply_preset
 from jax_mario.training.build import make_demo
@@ -62,31 +62,44 @@ def test_a_search_out_of_time_stops_after_the_depth_under_way():
     assert (found.flag, found.depth, found.stop) == (False, 1, "time") and found.furthest_x > 40
 
 
-def _stalled_cache(tmp_path, world, stage, cells_from=41):
+def _stalled_cache(tmp_path, world, stage, cells_from=41, widened_from=1):
     """The cache file find_demo would have left for a search of world-stage that stalled at x_pos 722 (its second
-    mode from depth 41; 0: a cache of the search before it had one)."""
+    mode from depth 41; 0: a cache of the search before it had one), its wider search from agent step 1 (None:
+    a cache from before the wider search)."""
     demo = Demo(world, stage, "paper", 4, "paper", [1, 1, 3], [500, 610, 722], [1.0, 1.0, 1.0], False, 96.5,
-                depth=57, stop="stalled", cells_from=cells_from)
-    search.write_demo(tmp_path, demo)
+                depth=57, stop="stalled", cells_from=cells_from, widened_from=widened_from)
+    cache.write_demo(tmp_path, demo)
     return demo
 
 
 def test_a_stalled_search_is_cached_with_why_and_read_back(tmp_path):
     demo = _stalled_cache(tmp_path, 4, 4)
-    found, cached = search.cached_demo(tmp_path, 4, 4)
+    found, cached = cache.cached_demo(tmp_path, 4, 4)
     assert cached and found == demo
     assert demo_summary(found) == ("found no way to the flag: furthest x_pos 722 after 57 depths and 96 s "
-                                   "(stalled: its furthest x_pos stopped growing, a state a cell from depth 41)")
+                                   "(stalled: its furthest x_pos stopped growing, a state a cell from depth 41, "
+                                   "then a beam of 64 from agent step 1)")
 
 
 def test_a_cache_that_stalled_before_the_search_kept_a_state_a_cell_is_searched_again(tmp_path, monkeypatch):
-    _stalled_cache(tmp_path, 4, 4, cells_from=0)
+    _stalled_cache(tmp_path, 4, 4, cells_from=0, widened_from=None)
     again = Demo(4, 4, "paper", 4, "paper", [1, 3], [600, 900], [1.0, 1.0], False, 50.0, depth=80, stop="stalled",
-                 cells_from=33)
+                 cells_from=33, widened_from=0)
     calls = []
-    monkeypatch.setattr(search, "find_demo", lambda *args, **kwargs: calls.append(args) or again)
-    assert search.cached_demo(tmp_path, 4, 4) == (again, False) and len(calls) == 1
-    assert search.cached_demo(tmp_path, 4, 4) == (again, True) and len(calls) == 1  # the new search is final
+    monkeypatch.setattr(cache, "find_demo", lambda *args, **kwargs: calls.append(args) or again)
+    assert cache.cached_demo(tmp_path, 4, 4) == (again, False) and len(calls) == 1
+    assert cache.cached_demo(tmp_path, 4, 4) == (again, True) and len(calls) == 1  # the new search is final
+
+
+def test_a_cache_from_before_the_wider_search_gets_that_search_alone_from_its_kept_path(tmp_path, monkeypatch):
+    old = _stalled_cache(tmp_path, 4, 4, widened_from=None)
+    wider = Demo(4, 4, "paper", 4, "paper", [1, 1, 3, 0], [500, 610, 722, 730], [1.0] * 4, False, 150.0, depth=90,
+                 stop="stalled", cells_from=41, widened_from=0)
+    calls = []
+    monkeypatch.setattr(cache, "find_demo", lambda *args, **kwargs: pytest.fail("the first search ran again"))
+    monkeypatch.setattr(cache, "widen_demo", lambda demo, **kwargs: calls.append(demo) or wider)
+    assert cache.cached_demo(tmp_path, 4, 4) == (wider, False) and calls == [old]
+    assert cache.cached_demo(tmp_path, 4, 4) == (wider, True) and len(calls) == 1  # widened once: final
 
 
 def test_training_on_a_stage_without_a_path_fails_in_one_line_naming_what_it_reached(tmp_path):
@@ -149,11 +162,11 @@ def test_a_castles_end_the_axe_counts_as_the_stages_end():
     # The search's 1-4 path (bin/bench.py stages 1, 2026-12-24: 220 agent steps, 226 s niced), cached as
     # training keeps it: replayed from the stage's start, only its last step ends the stage, at the axe
     # (gym-super-mario-bros' world-over mode, Bowser in an enemy slot), not at a flagpole.
-    found, cached = search.cached_demo(DATA, 1, 4, "paper", "paper", 4)
+    found, cached = cache.cached_demo(DATA, 1, 4, "paper", "paper", 4)
     assert cached and found.flag and len(found) == 220 and found.stop == "flag"
     env = make_env(1, 4)
     try:
-        _, _, flag = search.replay(env, found.actions[:-1])
+        _, _, flag = cache.replay(env, found.actions[:-1])
         assert not flag and not env.nes._flag_get
         _, _, terminated, _, info = env.step(found.actions[-1])
         assert terminated and info["flag_get"] and env.nes._is_world_over and 0x2D in env.nes._enemy_types

@@ -1,0 +1,74 @@
+"""The wider search from where a failed search's furthest line last stood (jax_mario.demo.widen, issue 39), and
+find_demo's use of it (jax_mario.demo.cache)."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from jax_mario.demo import cache, widen
+from jax_mario.demo.search import Found, macros_for
+from jax_mario.envs.mario import make_env
+
+DATA = Path(__file__).resolve().parents[1] / "data"  # the search's cached 1-1 demonstration
+
+
+@pytest.mark.parametrize("standing, back, want", [
+    ([True, False, True, False, False, False], 2, 3),  # the last stand at least 2 steps before the end: step 2
+    ([True, False, True, False, False, True], 2, 3),   # a stand in the last 2 steps does not count
+    ([True, False, False, False], 0, 1),               # back 0: the path's last stand
+    ([False, False, True, True], 0, 4),                # ... which may be its last step
+    ([False] * 6, 2, 0),                               # he stood nowhere: the level start
+    ([True, True], 5, 0),                              # a path shorter than back: the level start
+    ([], 0, 0),
+])
+def test_the_restart_is_after_the_last_stand_at_least_back_steps_before_the_end(standing, back, want):
+    assert widen.restart_step(standing, back) == want
+
+
+def _first_steps(n):
+    return json.loads((DATA / "demo-1-1-paper-skip4-paper.json").read_text())["actions"][:n]
+
+
+def test_the_wider_search_begins_with_the_path_up_to_its_restart_on_the_emulator():
+    actions = _first_steps(60)  # 1-1's demonstration: Mario runs and jumps past the first Goomba
+    env = make_env(1, 1)
+    try:
+        standing = widen.standing_after(env, actions)
+        found, kept = widen.widen(env, macros_for("paper"), actions, max_depth=2, beam=3, back=10)
+    finally:
+        env.close()
+    assert len(standing) == 60 and any(standing) and not all(standing)  # he jumps from the first step, lands, jumps
+    assert kept == widen.restart_step(standing, 10) and 0 < kept <= 50 and standing[kept - 1]
+    assert found.actions[:kept] == actions[:kept] and len(found.actions) > kept  # two depths after the restart
+    assert (found.depth, found.stop, found.flag) == (2, "depth", False)
+
+
+def test_find_demo_searches_wider_after_a_stall_and_keeps_the_path_that_reached_the_flag(monkeypatch):
+    """The wider search's result, with the depths and seconds of both searches; the first search's path when the
+    wider one got no further."""
+    first = Found([1, 1, 1], False, 57, 100, "stalled", 41)
+    calls = []
+
+    def wider(envs, macros, actions, max_depth, **kwargs):
+        calls.append(actions)
+        return Found([1, 1, 3, 3], True, 9, 140, "flag"), 2
+
+    monkeypatch.setattr(cache, "search", lambda *args, **kwargs: first)
+    monkeypatch.setattr(cache, "widen", wider)
+    demo = cache.find_demo(1, 1, max_seconds=60)
+    assert calls == [[1, 1, 1]]  # from the first search's furthest path
+    assert (demo.actions, demo.depth, demo.stop, demo.widened_from, demo.cells_from) == ([1, 1, 3, 3], 66, "flag", 2, 41)
+    assert len(demo.x_pos) == 4 and demo.x_pos[-1] > demo.x_pos[0] and not demo.flag  # replayed on 1-1 itself
+
+    monkeypatch.setattr(cache, "widen", lambda *args, **kwargs: (Found([1], False, 5, 41, "stalled"), 0))  # not past
+    demo = cache.find_demo(1, 1, max_seconds=60)
+    assert (demo.actions, demo.depth, demo.stop, demo.widened_from) == ([1, 1, 1], 62, "stalled", 0)
+
+
+@pytest.mark.parametrize("stop", ["flag", "time", "depth"])
+def test_find_demo_does_not_search_wider_after_the_flag_or_a_limit(monkeypatch, stop):
+    monkeypatch.setattr(cache, "search", lambda *args, **kwargs: Found([1, 1], False, 400, 80, stop))
+    monkeypatch.setattr(cache, "widen", lambda *args, **kwargs: pytest.fail("searched wider"))
+    demo = cache.find_demo(1, 1, max_seconds=60)
+    assert (demo.stop, demo.widened_from) == (stop, None)
