@@ -105,7 +105,8 @@ def _loss_map(paths: list[Path], output: Path) -> None:
 
     first = read_result(paths[0])  # a one-line FileError before the emulator draws the strip
     log = (lambda m: print(m, file=sys.stderr))
-    strip = cached_level_strip(first["world"], first["stage"], paths[0].parent / ".level-cache", log)
+    strip = cached_level_strip(first["world"], first["stage"], paths[0].parent / ".level-cache", log,
+                               paths[0].parent / ".demo-cache")
     for row in loss_map(paths, output, strip):
         print(f"{row['label']}: lost {row['lost']} of {row['episodes']}; most lost at x_pos (32-px bins, "
               f"episodes): {row['most_lost_at']}")
@@ -129,7 +130,8 @@ def _diagnose(name: str, path: Path, output: Path, window: int | None, until: in
         config, strip = rundir.read_config(path), None
         if config.env == "mario":
             log = (lambda m: print(m, file=sys.stderr))
-            strip = cached_level_strip(config.world, config.stage, path.parent / ".level-cache", log)
+            strip = cached_level_strip(config.world, config.stage, path.parent / ".level-cache", log,
+                                       path.parent / ".demo-cache")  # where training keeps its demonstration
         summary = diagnostics.death_map(path, output, strip, until=until)
         print(f"{summary['episodes']} episodes from the level start, {summary['flags']} flags "
               f"({summary['restarted_episodes']} restarted, {summary['restarted_flags']} of them at the flag); "

@@ -58,7 +58,8 @@ def test_find_demo_searches_wider_after_a_stall_and_keeps_the_path_that_reached_
     monkeypatch.setattr(cache, "widen", wider)
     demo = cache.find_demo(1, 1, max_seconds=60)
     assert calls == [[1, 1, 1]]  # from the first search's furthest path
-    assert (demo.actions, demo.depth, demo.stop, demo.widened_from, demo.cells_from) == ([1, 1, 3, 3], 66, "flag", 2, 41)
+    assert (demo.actions, demo.depth, demo.stop) == ([1, 1, 3, 3], 66, "flag")
+    assert (demo.widened_from, demo.cells_from) == (2, 41)
     assert len(demo.x_pos) == 4 and demo.x_pos[-1] > demo.x_pos[0] and not demo.flag  # replayed on 1-1 itself
 
     monkeypatch.setattr(cache, "widen", lambda *args, **kwargs: (Found([1], False, 5, 41, "stalled"), 0))  # not past
