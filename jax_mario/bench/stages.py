@@ -48,7 +48,7 @@ def search_stages(stages: list[tuple[int, int]], cache_dir: Path, max_seconds: f
         rows.append({"stage": f"{world}-{stage}", "flag": demo.flag, "agent_steps": len(demo),
                      "depths": demo.depth, "seconds": demo.search_seconds, "furthest_x": max(demo.x_pos, default=0),
                      "stop": demo.stop or ("flag" if demo.flag else ""), "cells_from": demo.cells_from,
-                     "cached": cached})
+                     "widened_from": demo.widened_from, "cached": cached})
         progress(f"{world}-{stage}: {demo_summary(demo)}" + (" (cached)" if cached else ""))
     return rows
 
@@ -59,6 +59,8 @@ def print_stages(rows: list[dict]) -> None:
     print("| --- | --- | ---: | ---: | ---: | ---: | --- |")
     for r in rows:
         cells = f", a state a cell from depth {r['cells_from']}" if r.get("cells_from") else ""
+        if r.get("widened_from") is not None:
+            cells += f", a wider beam from agent step {r['widened_from']}"
         print(f"| {r['stage']} | {'yes' if r['flag'] else 'no'} | {r['agent_steps']} | {r['depths']} | "
               f"{r['seconds']:.0f} | {r['furthest_x']} | {r['stop']}{cells}{' (cached)' if r['cached'] else ''} |")
     print(f"\n{sum(r['flag'] for r in rows)} of {len(rows)} stages have a path to their end.")

@@ -44,6 +44,7 @@ def test_the_table_of_two_short_searches_and_a_cached_one(tmp_path, capsys):
         r = rows[stage]
         assert (r["flag"], r["stop"], r["cached"]) == (False, "time", False) and r["depths"] >= 1
         assert r["seconds"] >= 0.5 and r["furthest_x"] > 0 and r["agent_steps"] >= 2
+        assert r["widened_from"] is None  # a time limit's stop gets no wider search
     assert (rows["1-1"]["flag"], rows["1-1"]["agent_steps"], rows["1-1"]["cached"]) == (True, 304, True)
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "demo-1-1-paper-skip4-paper.json", "demo-1-4-paper-skip4-paper.json", "demo-4-4-paper-skip4-paper.json"]
@@ -51,3 +52,14 @@ def test_the_table_of_two_short_searches_and_a_cached_one(tmp_path, capsys):
     assert bench_main(flags[:-1]) == 0
     out = capsys.readouterr().out
     assert "| 1-4 | no |" in out and "time (cached)" in out and "1 of 3 stages have a path to their end." in out
+
+
+def test_the_tables_row_says_where_a_wider_search_began(capsys):
+    from jax_mario.bench.stages import print_stages
+
+    row = {"stage": "4-3", "flag": True, "agent_steps": 253, "depths": 154, "seconds": 784.0, "furthest_x": 2345,
+           "stop": "flag", "cells_from": 82, "widened_from": 103, "cached": False}
+    print_stages([row, {**row, "stage": "1-1", "cells_from": 0, "widened_from": None}])
+    out = capsys.readouterr().out
+    assert "| 4-3 | yes | 253 | 154 | 784 | 2345 | flag, a state a cell from depth 82, a wider beam from agent step 103 |" in out
+    assert "| 1-1 | yes | 253 | 154 | 784 | 2345 | flag |" in out and "2 of 2 stages have a path" in out
