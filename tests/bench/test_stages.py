@@ -61,5 +61,6 @@ def test_the_tables_row_says_where_a_wider_search_began(capsys):
            "stop": "flag", "cells_from": 82, "widened_from": 103, "cached": False}
     print_stages([row, {**row, "stage": "1-1", "cells_from": 0, "widened_from": None}])
     out = capsys.readouterr().out
-    assert "| 4-3 | yes | 253 | 154 | 784 | 2345 | flag, a state a cell from depth 82, a wider beam from agent step 103 |" in out
+    assert ("| 4-3 | yes | 253 | 154 | 784 | 2345 | flag, a state a cell from depth 82, a wider beam from agent "
+            "step 103 |") in out
     assert "| 1-1 | yes | 253 | 154 | 784 | 2345 | flag |" in out and "2 of 2 stages have a path" in out
