@@ -35,13 +35,46 @@ def test_the_wider_search_begins_with_the_path_up_to_its_restart_on_the_emulator
     env = make_env(1, 1)
     try:
         standing = widen.standing_after(env, actions)
-        found, kept = widen.widen(env, macros_for("paper"), actions, max_depth=2, beam=3, back=10)
+        found, kept = widen.widen(env, macros_for("paper"), actions, max_depth=2, beam=3, backs=(10,))
     finally:
         env.close()
     assert len(standing) == 60 and any(standing) and not all(standing)  # he jumps from the first step, lands, jumps
     assert kept == widen.restart_step(standing, 10) and 0 < kept <= 50 and standing[kept - 1]
     assert found.actions[:kept] == actions[:kept] and len(found.actions) > kept  # two depths after the restart
     assert (found.depth, found.stop, found.flag) == (2, "depth", False)
+
+
+class _Path:
+    """A stand-in for MarioEnv along a path: Mario stands after the steps in STANDING."""
+
+    STANDING = {1, 4, 9}
+
+    def reset(self):
+        self.t = 0
+        return None, {}
+
+    def step(self, action):
+        self.t += 1
+        return None, 0.0, False, False, {"on_ground": self.t - 1 in self.STANDING}
+
+
+def test_the_restarts_go_back_in_turn_skipping_repeats_until_one_reaches_the_flag(monkeypatch):
+    starts = []
+
+    def search(envs, macros, max_depth, beam, start, **kwargs):
+        starts.append(start)
+        return Found(start + [0], len(start) == 5, 3, 100 + len(start), "flag" if len(start) == 5 else "stalled")
+
+    monkeypatch.setattr(widen, "search", search)
+    actions = list(range(12))  # he stands after steps 1, 4 and 9 of 12
+    found, kept = widen.widen(_Path(), [(0, 1)], actions, backs=(0, 1, 3, 6, 20))
+    # back 0 and 1: after step 9 (one search); back 3: after step 4, the flag: back 6 and 20 not tried
+    assert starts == [actions[:10], actions[:5]] and kept == 5
+    assert found == Found(actions[:5] + [0], True, 6, 105, "flag")  # the flag's search, with both searches' depths
+
+    starts.clear()
+    found, kept = widen.widen(_Path(), [(0, 1)], actions, backs=(0, 8, 11))  # none reaches the flag
+    assert starts == [actions[:10], actions[:2], []] and kept == 10 and found.furthest_x == 110 and found.depth == 9
 
 
 def test_find_demo_searches_wider_after_a_stall_and_keeps_the_path_that_reached_the_flag(monkeypatch):
