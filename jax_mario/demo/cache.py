@@ -66,14 +66,13 @@ def replay(env, actions: list[int]) -> tuple[list[int], list[float], bool]:
     return xs, rewards, flag
 
 
-def _widened(envs, demo: Demo, max_depth: int, progress, patience: int | None,
-             max_seconds: float | None) -> Demo:
+def _widened(envs, demo: Demo, max_depth: int, progress, max_seconds: float | None) -> Demo:
     """``demo``, a search that found no path, after the wider search from its furthest line's last stand
     (:func:`jax_mario.demo.widen.widen`): that search's path if it reached the flag or further right, else
     ``demo``'s, with the depths and seconds of both searches and the wider one's stop."""
     began = time.perf_counter()
-    wide, kept = widen(envs, macros_for(demo.actions_set), demo.actions, max_depth, patience=patience,
-                       max_seconds=max_seconds, progress=progress)
+    wide, kept = widen(envs, macros_for(demo.actions_set), demo.actions, max_depth, max_seconds=max_seconds,
+                       progress=progress)  # with its own patience (jax_mario.demo.widen.WIDE_PATIENCE)
     seconds = time.perf_counter() - began
     actions = wide.actions if wide.flag or wide.furthest_x > max(demo.x_pos, default=0) else demo.actions
     xs, rewards, flag = replay(envs[0], actions)
@@ -86,8 +85,8 @@ def find_demo(world: int = 1, stage: int = 1, actions: str = "paper", reward: st
               max_seconds: float | None = MAX_SECONDS) -> Demo:
     """Search world-stage with the run's action set, frame skip and reward, and once more with a wider beam
     when the first search stalls or dies out (:data:`jax_mario.demo.widen.STOPS`); the path (to the flag, or
-    to the furthest state reached) as a :class:`Demo`, whose ``stop`` says why the search ended. Each of the
-    two searches has ``max_seconds``."""
+    to the furthest state reached) as a :class:`Demo`, whose ``stop`` says why the search ended. The first
+    search has ``max_seconds``, and the wider ones together as many."""
     envs = [make_env(world, stage, actions, reward, frame_skip) for _ in range(os.cpu_count() or 1)]
     try:
         start = time.perf_counter()
@@ -98,21 +97,20 @@ def find_demo(world: int = 1, stage: int = 1, actions: str = "paper", reward: st
         demo = Demo(world, stage, actions, frame_skip, reward, found.actions, xs, rewards, flag, round(seconds, 3),
                     depth=found.depth, stop=found.stop, cells_from=found.cells_from)
         if not flag and found.stop in WIDEN_STOPS:
-            demo = _widened(envs, demo, max_depth, progress, patience, max_seconds)
+            demo = _widened(envs, demo, max_depth, progress, max_seconds)
     finally:
         for env in envs:
             env.close()
     return demo
 
 
-def widen_demo(demo: Demo, max_depth: int = 400, progress=None, patience: int | None = PATIENCE,
-               max_seconds: float | None = MAX_SECONDS) -> Demo:
+def widen_demo(demo: Demo, max_depth: int = 400, progress=None, max_seconds: float | None = MAX_SECONDS) -> Demo:
     """A cached search that found no path and had no wider search, given one now from its kept path (the
     first search is deterministic, so it is not played again)."""
     envs = [make_env(demo.world, demo.stage, demo.actions_set, demo.reward, demo.frame_skip)
             for _ in range(os.cpu_count() or 1)]
     try:
-        return _widened(envs, demo, max_depth, progress, patience, max_seconds)
+        return _widened(envs, demo, max_depth, progress, max_seconds)
     finally:
         for env in envs:
             env.close()

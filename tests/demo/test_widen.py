@@ -13,17 +13,16 @@ from jax_mario.envs.mario import make_env
 DATA = Path(__file__).resolve().parents[1] / "data"  # the search's cached 1-1 demonstration
 
 
-@pytest.mark.parametrize("standing, back, want", [
-    ([True, False, True, False, False, False], 2, 3),  # the last stand at least 2 steps before the end: step 2
-    ([True, False, True, False, False, True], 2, 3),   # a stand in the last 2 steps does not count
-    ([True, False, False, False], 0, 1),               # back 0: the path's last stand
-    ([False, False, True, True], 0, 4),                # ... which may be its last step
-    ([False] * 6, 2, 0),                               # he stood nowhere: the level start
-    ([True, True], 5, 0),                              # a path shorter than back: the level start
-    ([], 0, 0),
+@pytest.mark.parametrize("standing, back, window, want", [
+    ([True, False, True, True, False, True], 0, 3, [4, 6]),  # every stand in the last 3 steps (3-5)
+    ([True, False, True, True, False, True], 2, 3, [3, 4]),  # the 3 steps that end 2 before the end (1-3)
+    ([True, False, True, False, False, False], 0, 3, [3]),   # no stand in the window: the last one before it
+    ([False] * 6, 0, 3, [0]),                                # he stood nowhere: the level start
+    ([True, True], 5, 3, [0]),                               # a window before the path's start
+    ([], 0, 3, [0]),
 ])
-def test_the_restart_is_after_the_last_stand_at_least_back_steps_before_the_end(standing, back, want):
-    assert widen.restart_step(standing, back) == want
+def test_the_restarts_are_every_stand_of_a_window_back_steps_before_the_end(standing, back, window, want):
+    assert widen.restart_steps(standing, back, window) == want
 
 
 def _first_steps(n):
@@ -35,11 +34,11 @@ def test_the_wider_search_begins_with_the_path_up_to_its_restart_on_the_emulator
     env = make_env(1, 1)
     try:
         standing = widen.standing_after(env, actions)
-        found, kept = widen.widen(env, macros_for("paper"), actions, max_depth=2, beam=3, backs=(10,))
+        found, kept = widen.widen(env, macros_for("paper"), actions, max_depth=2, beam=3, backs=(10,), window=1)
     finally:
         env.close()
     assert len(standing) == 60 and any(standing) and not all(standing)  # he jumps from the first step, lands, jumps
-    assert kept == widen.restart_step(standing, 10) and 0 < kept <= 50 and standing[kept - 1]
+    assert [kept] == widen.restart_steps(standing, 10, 1) and 0 < kept <= 50 and standing[kept - 1]
     assert found.actions[:kept] == actions[:kept] and len(found.actions) > kept  # two depths after the restart
     assert (found.depth, found.stop, found.flag) == (2, "depth", False)
 
@@ -58,23 +57,30 @@ class _Path:
         return None, 0.0, False, False, {"on_ground": self.t - 1 in self.STANDING}
 
 
-def test_the_restarts_go_back_in_turn_skipping_repeats_until_one_reaches_the_flag(monkeypatch):
-    starts = []
+def test_the_restarts_go_back_in_turn_the_latest_stand_first_until_one_reaches_the_flag(monkeypatch):
+    starts, flag_after = [], [5]  # the restart (prefix length) whose search reaches the flag
 
-    def search(envs, macros, max_depth, beam, start, **kwargs):
-        starts.append(start)
-        return Found(start + [0], len(start) == 5, 3, 100 + len(start), "flag" if len(start) == 5 else "stalled")
+    def search(envs, macros, max_depth, beam, start, patience, max_seconds, **kwargs):
+        starts.append(len(start))
+        flag = len(start) == flag_after[0]
+        return Found(start + [0], flag, 3, 100 + len(start), "flag" if flag else "stalled")
 
     monkeypatch.setattr(widen, "search", search)
     actions = list(range(12))  # he stands after steps 1, 4 and 9 of 12
-    found, kept = widen.widen(_Path(), [(0, 1)], actions, backs=(0, 1, 3, 6, 20))
-    # back 0 and 1: after step 9 (one search); back 3: after step 4, the flag: back 6 and 20 not tried
-    assert starts == [actions[:10], actions[:5]] and kept == 5
+    # back 0: no stand in steps 10-11, so the last before, after step 9; back 1: the same, skipped; back 3: after
+    # step 4, the flag, so back 6 is not tried
+    found, kept = widen.widen(_Path(), [(0, 1)], actions, backs=(0, 1, 3, 6), window=2)
+    assert starts == [10, 5] and kept == 5
     assert found == Found(actions[:5] + [0], True, 6, 105, "flag")  # the flag's search, with both searches' depths
 
-    starts.clear()
-    found, kept = widen.widen(_Path(), [(0, 1)], actions, backs=(0, 8, 11))  # none reaches the flag
-    assert starts == [actions[:10], actions[:2], []] and kept == 10 and found.furthest_x == 110 and found.depth == 9
+    starts.clear()  # one window over the whole path: its three stands, the latest first, two at most; no flag
+    flag_after[0] = 2
+    found, kept = widen.widen(_Path(), [(0, 1)], actions, backs=(0,), window=12, restarts=2)
+    assert starts == [10, 5] and kept == 10 and found.furthest_x == 110 and found.depth == 6
+
+    starts.clear()  # no time left after the first
+    found, kept = widen.widen(_Path(), [(0, 1)], actions, backs=(0,), window=12, max_seconds=0.0)
+    assert starts == [10] and kept == 10
 
 
 def test_find_demo_searches_wider_after_a_stall_and_keeps_the_path_that_reached_the_flag(monkeypatch):
