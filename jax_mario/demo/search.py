@@ -21,6 +21,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
+from jax_mario.demo import mazes
 from jax_mario.envs.actions import ACTION_SETS
 
 # (buttons, agent steps held): wait, run, walk, run-jumps of three heights, a walking jump. A set
@@ -65,7 +66,7 @@ def _rank(children: list, cells: bool) -> list:
     at a gap's edge for a lift shares no cell with the lines that jumped off it) (a maze's loop sends every line
     at the wrong height back to a copy of the way it came; Ecoffet et al. 2021 keep one state a cell for the same
     reason)."""
-    ranked = sorted(children, key=lambda c: c[0], reverse=True)
+    ranked = sorted(children, key=lambda c: c.progress - c.behind, reverse=True)
     if not cells or not ranked:
         return ranked
     by_cell: dict = {}
@@ -77,7 +78,8 @@ def _rank(children: list, cells: bool) -> list:
 
 class Line(NamedTuple):
     """A line of the beam: its progress (x_pos, plus what the rooms it left had added), save state, agent actions,
-    y_pos, room (MarioEnv's info "area"), x_pos and whether Mario stands on the ground (MarioEnv's "on_ground")."""
+    y_pos, room (MarioEnv's info "area"), x_pos, whether Mario stands on the ground (MarioEnv's "on_ground") and
+    how far behind its progress it ranks (a castle maze's check ahead that it would fail: jax_mario.demo.mazes)."""
 
     progress: int
     state: object
@@ -86,19 +88,26 @@ class Line(NamedTuple):
     area: object
     x: int
     ground: object = None
+    behind: int = 0
 
 
 def _child(parent: Line, info: dict, state, path: list) -> Line | None:
     """The line after a macro from ``parent``: its progress grows with x_pos in the same room, and by a pixel
     through a pipe or warp into another room (whose x_pos starts anew: 1-2's exit pipe goes from 2,656 to 0);
     None for a line sent back over :data:`LOOPED` pixels in the same room, a castle maze's loop (SMB checks
-    Mario's height at a few pages of 4-4, 7-4 and 8-4, and sends him back four pages when it is wrong)."""
+    Mario's height at a few pages of 4-4, 7-4 and 8-4, and sends him back four pages when it is wrong), or for a
+    line that check is bound to loop (:func:`jax_mario.demo.mazes.behind`, which also ranks a line not standing at
+    the next check's height as if sent back already)."""
     x, y, area, ground = int(info["x_pos"]), int(info["y_pos"]), info.get("area"), info.get("on_ground")
+    loop = info.get("loop")
+    behind = mazes.behind(info.get("world"), info.get("stage"), loop and mazes.Maze(*loop[:2], loop[2] == 0, *loop[3:]))
+    if behind is None:  # world 7's third check will loop it
+        return None
     if area != parent.area:
-        return Line(parent.progress + max(x - parent.x, 1), state, path, y, area, x, ground)
+        return Line(parent.progress + max(x - parent.x, 1), state, path, y, area, x, ground, behind)
     if x < parent.x - LOOPED:
         return None
-    return Line(parent.progress + x - parent.x, state, path, y, area, x, ground)
+    return Line(parent.progress + x - parent.x, state, path, y, area, x, ground, behind)
 
 
 class Found(NamedTuple):
@@ -181,8 +190,9 @@ def search(envs, macros: list[tuple[int, int]], max_depth: int = 400, beam: int 
                 stop = "dead end"
                 break
             frontier = ranked[:beam]
-            if frontier[0].progress > best.progress:
-                best, best_depth = frontier[0], depth
+            top = max(frontier, key=lambda c: c.progress)  # frontier[0] but where a maze's check ranks it behind
+            if top.progress > best.progress:
+                best, best_depth = top, depth
             if progress is not None and depth % 20 == 0:
                 progress(f"search: depth {depth}, x_pos {frontier[0].x} (furthest {best.x})")
             if patience is not None and depth - best_depth >= patience:

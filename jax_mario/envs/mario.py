@@ -59,6 +59,9 @@ class Snapshot:
 # AreaType, AreaPointer and the entrance page and control bytes of SMB's RAM: the room Mario is in. A pipe or a
 # warp changes them; a castle maze's loop (the game's loop command, 4-4, 7-4, 8-4) sends him back in the same room.
 AREA = (0x074E, 0x0750, 0x0751, 0x0752)
+# CurrentPageLoc, Player_Y_Position, Player_State, MultiLoopPassCntr, MultiLoopCorrectCntr: what a castle maze's
+# loop check reads (jax_mario.demo.mazes).
+LOOP = (0x0725, 0x00CE, 0x001D, 0x06DA, 0x06D9)
 
 
 def x_position(ram) -> int:
@@ -177,6 +180,7 @@ class MarioEnv(gym.Env):
             "world": nes._world,
             "stage": nes._stage,
             "area": tuple(int(nes.ram[a]) for a in AREA),
+            "loop": tuple(int(nes.ram[a]) for a in LOOP),
             "reward": reward,
             "reward_unclipped": unclipped,
             "frames": frames,
