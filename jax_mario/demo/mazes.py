@@ -7,8 +7,10 @@ MultiLoopCorrectCntr and MultiLoopPassCntr, and the third loops him if one did n
 ROM's tables LoopCmdWorldNumber, LoopCmdPageNumber and LoopCmdYPosition (tested against the ROM's bytes). By x_pos
 alone a line that will pass looks like one that will loop (4-4's search stalled at x_pos 2,084 on the middle
 floor, where the page-9 check wants the lowest corridor). So the search ranks a line by where the game will put
-it: one not standing at the next check's height as if already sent back (:data:`BEHIND`), and in world 7 one that
-failed a part of the three is dropped, since the third will loop it. Go-Explore's domain-knowledge cells read the
+it: once the parser is on the page before a check, one not standing at its height as if already sent back
+(:data:`BEHIND`), and in world 7 one that failed a part of the three is dropped, since the third will loop it.
+Only on that page: ranked by height from the check before on, the beam's first lines were those standing in 4-4's
+lowest corridor before its lava, and waited there for 150 agent steps. Go-Explore's domain-knowledge cells read the
 game's RAM for the same reason (Ecoffet et al. 2021: the room and the keys of Montezuma's Revenge).
 """
 
@@ -49,13 +51,14 @@ def next_check(world: int, stage: int, page: int) -> tuple[int, int] | None:
 
 
 def behind(world: int, stage: int, maze: Maze | None) -> int | None:
-    """How far behind its progress the search ranks a line (:data:`BEHIND` where Mario does not stand at the next
-    check's height, else 0), or None for a line bound to loop (world 7: a part of the three failed)."""
+    """How far behind its progress the search ranks a line (:data:`BEHIND` where the parser is on the page before a
+    check and Mario does not stand at its height, else 0), or None for a line bound to loop (world 7: a part of
+    the three failed)."""
     if maze is None:
         return 0
     if world == THREE_PARTS and stage == MAZE_STAGE and maze.parts > maze.right:
         return None
     check = next_check(world, stage, maze.page)
-    if check is None or (maze.standing and maze.height == check[1]):
+    if check is None or check[0] != maze.page + 1 or (maze.standing and maze.height == check[1]):
         return 0
     return BEHIND

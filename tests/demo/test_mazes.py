@@ -38,6 +38,8 @@ def test_the_checks_of_each_maze_and_none_elsewhere():
     (4, 4, Maze(8, 0x80, True), BEHIND),    # on the middle floor: the game will send him back
     (4, 4, Maze(8, 0xB0, False), BEHIND),   # at the height but in the air: the check wants him standing
     (4, 4, Maze(9, 0x80, True), 0),         # past the last check
+    (4, 4, Maze(7, 0x80, True), 0),         # two pages before it: he may still go down
+    (4, 4, Maze(4, 0x80, True), BEHIND),    # the page before page 5's check, which wants him high (0x40)
     (1, 1, Maze(8, 0x80, True), 0),         # no maze
     (7, 4, Maze(4, 0x80, True, 1, 1), 0),   # 7-4: the first part right (page 4), standing right for page 5
     (7, 4, Maze(5, 0x80, True, 1, 0), None),  # the first part wrong: the third check will loop him
