@@ -11,7 +11,8 @@ it: once the parser is on the page before a check, one not standing at its heigh
 (:data:`BEHIND`), and in world 7 one that failed a part of the three is dropped, since the third will loop it.
 Only on that page: ranked by height from the check before on, the beam's first lines were those standing in 4-4's
 lowest corridor before its lava, and waited there for 150 agent steps. Go-Explore's domain-knowledge cells read the
-game's RAM for the same reason (Ecoffet et al. 2021: the room and the keys of Montezuma's Revenge).
+game's RAM for the same reason (Ecoffet et al. 2021: the room and the keys of Montezuma's Revenge). 4-4's lowest
+corridor is entered walking left, which the paper's five actions cannot: with them 4-4 has no path (docs/stages.md).
 """
 
 from __future__ import annotations
