@@ -17,6 +17,7 @@ from jax_mario.bench import throughput
 from jax_mario.bench.emulator import bench_env, print_env
 from jax_mario.cli.common import Parser, fail
 from jax_mario.config import add_config_flags
+from jax_mario.envs.actions import ACTION_SETS
 
 SHOW = {"env": print_env, "actors": throughput.print_actors, "learner": throughput.print_learner,
         "train": throughput.print_train}
@@ -119,7 +120,7 @@ def _stages(args: dict, parser, log, as_json: bool) -> int:
         parser.error(str(e))
     if not args["max_seconds"] > 0:
         parser.error(f"invalid --max-seconds {args['max_seconds']}: must be > 0")
-    rows = stages.search_stages(todo, Path(args["cache"]), args["max_seconds"], log)
+    rows = stages.search_stages(todo, Path(args["cache"]), args["max_seconds"], log, actions=args["actions"])
     print(json.dumps({"stages": rows, "found": sum(r["flag"] for r in rows)})) if as_json else stages.print_stages(rows)
     return 0
 
@@ -163,6 +164,8 @@ def main(argv: list[str] | None = None) -> int:
                           "read and written (default runs/.demo-cache: the one bin/train.py --run-dir runs/NAME reads)")
     p_stages.add_argument("--max-seconds", type=float, default=1800.0, metavar="S",
                           help="each search's time limit (default 1800)")
+    p_stages.add_argument("--actions", choices=tuple(ACTION_SETS), default="paper",
+                          help="the action set searched (default paper; complex has left and down, a row of its own)")
     p_stages.add_argument("--json", action="store_true", help="print one JSON object")
     p_share = sub.add_parser("demo-share", help="the share of every batch DQfD's priority bonus would give a run's "
                              "demonstration at its checkpoint, against the fixed --demo-share it trained with")

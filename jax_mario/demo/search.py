@@ -24,10 +24,11 @@ from typing import NamedTuple
 from jax_mario.demo import mazes
 from jax_mario.envs.actions import ACTION_SETS
 
-# (buttons, agent steps held): wait, run, walk, run-jumps of three heights, a walking jump. A set
-# without one of these buttons combinations (the paper's has no right+B) searches without that macro.
+# (buttons, agent steps held): wait, run, walk, run-jumps of three heights, a walking jump, then a walk left and a
+# hold of down. A set without one of these buttons combinations (the paper's has no right+B, no left, no down)
+# searches without that macro: 4-4's lowest corridor is entered walking left, 8-4's pipes with down.
 MACROS = ((("NOOP",), 3), (("right", "B"), 2), (("right",), 2), (("right", "A", "B"), 2),
-          (("right", "A", "B"), 5), (("right", "A", "B"), 9), (("right", "A"), 6))
+          (("right", "A", "B"), 5), (("right", "A", "B"), 9), (("right", "A"), 6), (("left",), 2), (("down",), 4))
 BEAM = 24  # states kept at each depth of the search
 BACKTRACK = 20  # depths whose states below the beam's cut are kept, to go back to when every line dies
 LOOPED = 256  # x_pos pixels back within one macro, in the same room (MarioEnv's info "area"): a maze's loop

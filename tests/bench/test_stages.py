@@ -34,6 +34,14 @@ def test_a_bad_stage_exits_2_naming_the_valid_choices(bad, capsys):
     assert e.value.code == 2 and f"invalid stage {bad!r}" in err and "W in 1..8 and S in 1..4" in err
 
 
+def test_a_bad_action_set_exits_2_naming_the_valid_choices(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        bench_main(["stages", "4-4", "--actions", "leftish", "--cache", str(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert e.value.code == 2 and "'leftish'" in err and all(a in err for a in ("paper", "simple", "complex"))
+    assert not any(tmp_path.iterdir())  # nothing searched, nothing written
+
+
 def test_the_table_of_two_short_searches_and_a_cached_one(tmp_path, capsys):
     shutil.copy(DATA / "demo-1-1-paper-skip4-paper.json", tmp_path)
     flags = ["stages", "1-4", "4-4", "1-1", "--cache", str(tmp_path), "--max-seconds", "0.5", "--json"]

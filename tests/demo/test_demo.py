@@ -70,7 +70,10 @@ def test_macros_follow_the_action_set():
     assert [(paper[a], hold) for a, hold in got] == [
         (("NOOP",), 3), (("right",), 2), (("right", "A", "B"), 2), (("right", "A", "B"), 5), (("right", "A", "B"), 9),
         (("right", "A"), 6)]
-    assert len(search.macros_for("right_only")) == len(search.macros_for("complex")) == len(search.MACROS)
+    assert len(search.macros_for("complex")) == len(search.MACROS)  # complex has every one, left and down too
+    simple = dict(enumerate(ACTION_SETS["simple"]))
+    assert [simple[a] for a, _ in search.macros_for("simple")][-2:] == [("right", "A"), ("left",)]  # no down
+    assert len(search.macros_for("right_only")) == len(search.MACROS) - 2  # neither left nor down
 
 
 def test_a_short_search_is_deterministic_on_any_number_of_threads_and_replays_exactly():
@@ -90,7 +93,7 @@ def test_a_short_search_is_deterministic_on_any_number_of_threads_and_replays_ex
     assert sum(rewards) > 0
 
 
-DATA = Path(__file__).resolve().parents[1] / "data"  # the search's 1-1 demonstration, as cached_demo keeps it (made 2026-12-17)
+DATA = Path(__file__).resolve().parents[1] / "data"  # the search's 1-1 path as cached_demo keeps it (2026-12-17)
 
 
 def test_the_cached_demonstration_replays_to_the_flag_through_the_flag_presets_pipeline():
