@@ -39,6 +39,12 @@ class Maze(NamedTuple):
     right: int = 0
 
 
+def read(info: dict) -> Maze | None:
+    """The :class:`Maze` in MarioEnv's info ``loop`` (page, height, Player_State, parts, right), or None without it."""
+    loop = info.get("loop")
+    return None if loop is None else Maze(loop[0], loop[1], loop[2] == 0, loop[3], loop[4])
+
+
 def checks(world: int, stage: int) -> list[tuple[int, int]]:
     """The (page, height) of every loop check of world-stage (1-based), in page order; [] outside the mazes."""
     if stage != MAZE_STAGE:

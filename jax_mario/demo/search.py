@@ -100,8 +100,7 @@ def _child(parent: Line, info: dict, state, path: list) -> Line | None:
     line that check is bound to loop (:func:`jax_mario.demo.mazes.behind`, which also ranks a line not standing at
     the next check's height as if sent back already)."""
     x, y, area, ground = int(info["x_pos"]), int(info["y_pos"]), info.get("area"), info.get("on_ground")
-    loop = info.get("loop")
-    behind = mazes.behind(info.get("world"), info.get("stage"), loop and mazes.Maze(*loop[:2], loop[2] == 0, *loop[3:]))
+    behind = mazes.behind(info.get("world"), info.get("stage"), mazes.read(info))
     if behind is None:  # world 7's third check will loop it
         return None
     if area != parent.area:
