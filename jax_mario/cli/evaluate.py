@@ -26,7 +26,8 @@ def evaluate_parser() -> Parser:
     parser.add_argument("--random", action="store_true", help="play the uniformly random policy instead")
     parser.add_argument("--record", metavar="FILE", help="write the episodes to FILE.gif or FILE.mp4, full size")
     parser.add_argument("--render", action="store_true", help="watch the episodes in a window, at the game's speed")
-    parser.add_argument("--fps", type=float, default=60.0, help="with --render: frames a second (default 60, the NES's)")
+    parser.add_argument("--fps", type=float, default=60.0, help="with --render: frames a second "
+                        "(default 60, the NES's)")
     parser.add_argument("--world", type=int, choices=range(1, 9), help="world (default: the run's, or 1)")
     parser.add_argument("--stage", type=int, choices=range(1, 5), help="stage (default: the run's, or 1)")
     parser.add_argument("--actions", help="action set of a bare params file (default: paper)")
@@ -115,7 +116,10 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     sinks = ([Recorder(args.record)] if args.record else []) + ([Window(f"jax-mario: {args.source or 'random'}",
                                                                          args.fps)] if args.render else [])
     recorder = Sinks(sinks) if sinks else None
-    log = (lambda m: print(m, file=sys.stderr))
+
+    def log(message: str) -> None:
+        print(message, file=sys.stderr)
+
     trace = [] if args.trace else None
     try:
         if args.envs is not None:
@@ -167,7 +171,16 @@ def evaluate_in_lockstep(config: Config, params, args, log) -> dict:
     try:
         start = time.perf_counter()
         epsilons = [1.0 if params is None else args.epsilon] * args.episodes
-        rows = players.play(params, epsilons, (args.seed, LOCKSTEP_STREAM))
+        every = max(1, args.episodes // 10)  # ten lines for a long evaluation, one per episode for a short one
+        reported = [0]
+
+        def progress(done: int, wins: int) -> None:
+            if done // every > reported[0] // every or done == args.episodes:
+                reported[0] = done
+                log(f"episode {done}/{args.episodes}: {wins} won ({100 * wins / done:.0f} %), "
+                    f"{time.perf_counter() - start:.0f} s")
+
+        rows = players.play(params, epsilons, (args.seed, LOCKSTEP_STREAM), progress)
     finally:
         players.close()
     log(f"{args.episodes} episodes on {args.envs} environments in {time.perf_counter() - start:.0f} s")

@@ -170,7 +170,8 @@ def _bucket(k: int, slots: int) -> int:
     return min(slots, 1 << (k - 1).bit_length())
 
 
-def play(envs, q_fn, params, epsilons, rngs, pool=None, starts: list[Start] | None = None) -> list[dict]:
+def play(envs, q_fn, params, epsilons, rngs, pool=None, starts: list[Start] | None = None,
+         progress=None) -> list[dict]:
     """Play one episode per entry of ``epsilons`` from the level start, on ``envs`` in lockstep.
 
     Episode j explores with probability ``epsilons[j]`` at each step, its draws from ``rngs[j]``
@@ -186,7 +187,8 @@ def play(envs, q_fn, params, epsilons, rngs, pool=None, starts: list[Start] | No
     do). At epsilon 0.02 that spares about 60 agent steps an episode. Under sticky actions
     every episode plays from the level start, the environment's draws seeded by the episode's
     own. Given ``starts``, episode j begins as ``starts[j]`` says instead, and none leads (the
-    perturbation probe's branches); a row cut at its ``until`` says ``cut``. Returns per episode, in
+    perturbation probe's branches); a row cut at its ``until`` says ``cut``. ``progress(done, wins)``, if
+    given, hears the count of episodes ended and of flags among them as episodes end. Returns per episode, in
     order: reward, max_x_pos, flag_get and length, as :func:`evaluate`.
     """
     n, slots = int(envs[0].action_space.n), len(envs)
@@ -254,4 +256,7 @@ def play(envs, q_fn, params, epsilons, rngs, pool=None, starts: list[Start] | No
                     for j in followers:
                         rows[j] = dict(rows[leader])
                     followers = []
+                if progress is not None:
+                    ended = [r for r in rows if r is not None]
+                    progress(len(ended), sum(r["flag_get"] for r in ended))
     return rows

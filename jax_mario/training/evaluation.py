@@ -93,8 +93,9 @@ class Players:
         self.num_actions = int(self.envs[0].action_space.n)
         self.q_fn = jax.jit(apply_fn or q_values)
 
-    def play(self, params, epsilons: list[float], key: tuple[int, ...]) -> list[dict]:
-        return play(self.envs, self.q_fn, params, epsilons, episode_rngs(key, len(epsilons)), self.pool)
+    def play(self, params, epsilons: list[float], key: tuple[int, ...], progress=None) -> list[dict]:
+        return play(self.envs, self.q_fn, params, epsilons, episode_rngs(key, len(epsilons)), self.pool,
+                    progress=progress)
 
     def fresh(self, params, episodes: int, epsilon: float, seed: int, which: int) -> tuple[dict, dict]:
         """A fresh evaluation of chosen params (``which`` tells snapshots apart): the greedy episode

@@ -41,12 +41,18 @@ def _lockstep(capsys, envs: int) -> dict:
     # Three episodes: on two environments one of them plays two, so an episode's draws follow it, not its slot.
     assert evaluate_main([str(model), "--episodes", "3", "--epsilon", "0.02", "--seed", "5", "--envs", str(envs),
                           "--json"]) == 0
-    return json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    return {**json.loads(captured.out), "stderr": captured.err}
 
 
 def test_the_figures_do_not_depend_on_the_number_of_environments(capsys):
     one, two = _lockstep(capsys, 1), _lockstep(capsys, 2)
     assert one["per_episode"] == two["per_episode"] and two["envs"] == 2
+    # Progress on stderr as episodes end (a 1,000-episode figure takes most of an hour), the last line the total.
+    lines = [line for line in two["stderr"].splitlines() if line.startswith("episode ")]
+    wins = sum(r["flag_get"] for r in two["per_episode"])
+    assert [line.split(":")[0] for line in lines] == ["episode 1/3", "episode 2/3", "episode 3/3"]
+    assert lines[-1].startswith(f"episode 3/3: {wins} won ({100 * wins / 3:.0f} %), ")
     assert one["win_rate_ci"] == pytest.approx(list(wilson_interval(sum(r["flag_get"] for r in one["per_episode"]), 3)))
 
 
