@@ -1,8 +1,10 @@
-"""The agent that ships with the project (models/ddqn-1-1.msgpack, issue 23) clears 1-1.
+"""The agent that ships with the project (models/ddqn-1-1.msgpack, issue 37) clears 1-1, and carries its figures.
 
-It is a demo-preset run's best snapshot, exported with bin/export.py; the README's first
-screen shows its greedy episode. The emulator is deterministic, so at epsilon 0 the one
-episode below is the README's GIF, frame for frame.
+It is pure RL: the flag preset with ``--target-epsilon 0.05``, seed 0, its greedy clear at 420,000 agent steps
+(results/robust/flag-tepsilon-seed0/clear-0000420000.msgpack), exported with bin/export.py and the 1,000-episode
+figures of docs/evaluation.md's protocol. The emulator is deterministic, so at epsilon 0 the one episode below is
+its greedy clear frame for frame; under sticky actions the draws are seeded, so the README's GIF, a clear under
+sticky actions, replays from its seed.
 """
 
 from __future__ import annotations
@@ -13,15 +15,36 @@ from pathlib import Path
 import pytest
 
 from jax_mario.cli.evaluate import evaluate_main
+from jax_mario.playback.episodes import wilson_interval
 
-MODEL = Path(__file__).resolve().parents[2] / "models" / "ddqn-1-1.msgpack"
+ROOT = Path(__file__).resolve().parents[2]
+MODEL = ROOT / "models" / "ddqn-1-1.msgpack"
+CLEAR = ROOT / "results" / "robust" / "flag-tepsilon-seed0" / "clear-0000420000.msgpack"
+GIF_SEED = 7  # the README's GIF: evaluate.py MODEL --episodes 1 --epsilon 0.02 --sticky 0.25 --seed 7 --record
 
 
-def test_the_shipped_agent_was_trained_on_1_1_with_its_config_beside_it():
-    record = json.loads(MODEL.with_suffix(".json").read_text())
-    config = record["config"]
-    assert (config["world"], config["stage"], config["actions"]) == (1, 1, "paper")
-    assert record["model"]["params"] == "best" and record["model"]["chosen_by"]["greedy_flag"] == 1
+def record() -> dict:
+    return json.loads(MODEL.with_suffix(".json").read_text())
+
+
+def test_the_shipped_agent_is_the_420k_clear_with_its_config_beside_it():
+    config, model = record()["config"], record()["model"]
+    assert (config["world"], config["stage"], config["actions"], record()["preset"]) == (1, 1, "paper", "flag")
+    assert (config["target_epsilon"], config["stall_steps"], config["dueling"]) == (0.05, 100, True)
+    assert model["params"] == "clear" and model["agent_steps"] == 420_000 and model["chosen_by"]["greedy_flag"] == 1
+    assert MODEL.read_bytes() == CLEAR.read_bytes()  # the run's own file, byte for byte
+
+
+def test_its_figures_are_the_protocols_final_ones():
+    """1,000 episodes each way from the level start at epsilon 0.02, one under sticky actions (p = 0.25), on draw
+    seeds no screen used (>= 1000), each with the 95 % Wilson interval of its own count."""
+    figures = {f["sticky"]: f for f in record()["model"]["figures"]}
+    assert sorted(figures) == [0.0, 0.25]
+    for f in figures.values():
+        assert (f["episodes"], f["epsilon"], f["world"], f["stage"]) == (1000, 0.02, 1, 1) and f["seed"] >= 1000
+        wins = round(f["win_rate"] * f["episodes"])
+        assert f["win_rate_ci"] == pytest.approx(list(wilson_interval(wins, f["episodes"])))
+    assert figures[0.0]["seed"] != figures[0.25]["seed"]
 
 
 def test_the_shipped_agent_clears_1_1_greedily_on_the_emulator(capsys):
@@ -32,17 +55,16 @@ def test_the_shipped_agent_clears_1_1_greedily_on_the_emulator(capsys):
     assert episode["max_x_pos"] > 3100  # the flagpole stands at x_pos ~3,160
 
 
-def test_sticky_actions_knock_the_shipped_agent_off_its_path(capsys):
-    """Under Machado et al.'s sticky actions (p = 0.25) the same greedy policy loses what it wins on the
-    deterministic emulator (the bench measured 1 % there): the draws are seeded, so twice is the same."""
-    argv = [str(MODEL), "--episodes", "2", "--epsilon", "0", "--sticky", "0.25", "--seed", "0", "--json"]
+def test_the_readme_gif_is_a_clear_under_sticky_actions_and_replays_from_its_seed(capsys):
+    """The GIF's episode: under sticky actions the emulator is stochastic, its draws seeded by --seed; twice the
+    same, to the flag."""
+    argv = [str(MODEL), "--episodes", "1", "--epsilon", "0.02", "--sticky", "0.25", "--seed", str(GIF_SEED), "--json"]
     results = []
     for _ in range(2):
         assert evaluate_main(argv) == 0
         results.append(json.loads(capsys.readouterr().out))
     assert results[0]["per_episode"] == results[1]["per_episode"]
-    assert results[0]["sticky"] == 0.25 and results[0]["win_rate"] < 1.0
-    assert min(e["max_x_pos"] for e in results[0]["per_episode"]) < 3100
+    assert results[0]["sticky"] == 0.25 and results[0]["per_episode"][0]["flag_get"]
 
 
 @pytest.mark.parametrize("value", ["1", "-0.1", "1.5"])
