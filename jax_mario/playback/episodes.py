@@ -202,6 +202,7 @@ def play(envs, q_fn, params, epsilons, rngs, pool=None, starts: list[Start] | No
     pending = deque(starts if starts is not None else
                     (Start(j) for j in range(len(epsilons)) if leader is None or j == leader))
     followers = [j for j in range(len(epsilons)) if leader is not None and j != leader]
+    done = wins = 0  # episodes ended, and flags among them, for ``progress``
 
     def begin(i: int, start: Start) -> None:
         # With sticky actions the episode's own draws seed the environment's: independent of who plays it.
@@ -252,11 +253,12 @@ def play(envs, q_fn, params, epsilons, rngs, pool=None, starts: list[Start] | No
                 rows[e["j"]] = {"reward": e["reward"], "max_x_pos": e["max_x"], "flag_get": bool(info["flag_get"]),
                                 "length": e["length"], **({"cut": cut} if e["until"] is not None else {})}
                 playing[i] = None
+                copies = 1
                 if e["j"] == leader:  # who never parted played the leader's episode
                     for j in followers:
                         rows[j] = dict(rows[leader])
-                    followers = []
+                    copies, followers = 1 + len(followers), []
+                done, wins = done + copies, wins + copies * bool(info["flag_get"])
                 if progress is not None:
-                    ended = [r for r in rows if r is not None]
-                    progress(len(ended), sum(r["flag_get"] for r in ended))
+                    progress(done, wins)
     return rows
