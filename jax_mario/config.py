@@ -186,6 +186,8 @@ class Config:
     # -- the run ---------------------------------------------------------------------------------
     run_dir: str | None = _opt(None, "where to write the run (default runs/<variant>-<world>-<stage>-seed<seed>-"
                                "<timestamp>)", type=str)
+    init_params: str | None = _opt(None, "a fine-tune: start the online and target params from this .msgpack, not "
+                                   "the seed's draw", type=str)
     checkpoint_every: int = _opt(25_000, "write the full training state every N agent steps (and at the end)",
                                  bounds=POSITIVE_INT)
 

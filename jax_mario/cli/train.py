@@ -59,6 +59,9 @@ def train_main(argv: list[str] | None = None) -> int:
             if (run_dir / "config.json").exists():
                 parser.error(f"{run_dir} already holds a run: pass --resume {run_dir}, or another --run-dir")
             config = config.replace(run_dir=str(run_dir))
+            if config.init_params and not Path(config.init_params).is_file():
+                parser.error(f"invalid --init-params {config.init_params}: no such file (give a params .msgpack, "
+                             "e.g. a run's clear.msgpack or models/ddqn-1-1.msgpack)")
     except FileError as e:
         return fail(str(e))
     except ValueError as e:

@@ -74,11 +74,11 @@ def versions() -> dict:
     return found
 
 
-def write_config(run_dir: Path, config: Config, preset: str | None = None) -> None:
+def write_config(run_dir: Path, config: Config, preset: str | None = None, extra: dict | None = None) -> None:
     """config.json: the settings, the preset they started from (null for none), the package versions,
-    the git commit and the device."""
+    the git commit and the device; ``extra`` keys beside them (a fine-tune's ``init_params_sha256``)."""
     record = {"config": config.to_dict(), "preset": preset, "versions": versions(), "git_commit": git_commit(),
-              "device": device_description()}
+              "device": device_description(), **(extra or {})}
     atomic_write(Path(run_dir) / "config.json", json.dumps(record, indent=2).encode())
 
 

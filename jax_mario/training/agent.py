@@ -27,6 +27,7 @@ from jax_mario.learner.updates import create_state, pretrain, update, update_man
 from jax_mario.replay.batch import stack
 from jax_mario.training.devices import acting_device
 from jax_mario.training.state import METRICS, all_finite, metric_rows
+from jax_mario.training.warm_start import warm_started
 
 
 def make_learner(config: Config, key, num_actions: int):
@@ -62,6 +63,11 @@ class Agent:
         self.schedule = make_schedule(config.epsilon_schedule, config.epsilon_start, config.epsilon_end,
                                       config.epsilon_decay, config.epsilon_steps)
         self._pending = []  # metrics of the update calls not yet brought to the host
+
+    def start_from(self, params) -> None:
+        """A fine-tune (``--init-params``): learn from and act on ``params`` instead of the seed's draw."""
+        self.learner = warm_started(self.learner, params)
+        self.acting = jax.device_put(self.learner.params, self.act_device)
 
     # -- acting ---------------------------------------------------------------------------------
 

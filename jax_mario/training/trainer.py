@@ -48,6 +48,7 @@ from jax_mario.training.build import (
 from jax_mario.training.evaluation import make_evaluation
 from jax_mario.training.progress_bar import ProgressBar
 from jax_mario.training.state import Episode, Progress, episode_row
+from jax_mario.training.warm_start import file_digest, load_init_params
 
 
 class Outcome(NamedTuple):
@@ -81,8 +82,12 @@ class Trainer:
         self.num_actions = num_actions
         self.level_start_x = int(probe.reset(seed=config.seed)[1]["x_pos"])  # where from-start episodes begin
         probe.close()
+        # A fine-tune's params, read before anything is built or written (a resume has them in its checkpoint).
+        init = load_init_params(config, num_actions) if config.init_params and not resume else None
         self.demo = make_demo(config, demo_cache(self.run_dir), say or (lambda m: print(m, file=sys.stderr)))
         self.agent = Agent(config, num_actions, make_replay(config, obs_shape, self.demo))
+        if init is not None:
+            self.agent.start_from(init)
         self.actors = make_actors(config.actors, functools.partial(make_environment, config), config.num_envs,
                                   obs_shape)
         self.restarts = make_starts(config, self.demo, num_actions)
@@ -94,7 +99,8 @@ class Trainer:
                 self._restore()
             else:
                 self.run_dir.mkdir(parents=True, exist_ok=True)
-                rundir.write_config(self.run_dir, config, preset)  # the preset's name, if any, too
+                rundir.write_config(self.run_dir, config, preset,  # the preset's name, if any, too
+                                    {"init_params_sha256": file_digest(config.init_params)} if init else None)
                 for i, obs in enumerate(self.obs):
                     self.agent.begin_episode(obs, stream=i)
         except BaseException:
