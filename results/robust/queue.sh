@@ -44,6 +44,15 @@ PY
 # (SIGTERM'd at each session's end, resumed by rerunning this queue; a lost VM costs the run, never the record).
 # The flag preset, seed 0, as flag-eval-seed0 (the 66 % run whose params were lost), with every greedy clear kept
 # (--keep-clears) for the snapshot ensemble and for shipping; 500k first so that its fresh figures exist on the way.
+# 2026-12-25, session 8: first a fine-tune of the shipped agent (flag-tepsilon-seed0's 420k clear) under the evaluations'
+# per-frame sticky actions at epsilon 0.05 (--init-params, bcb0fcc): does robustness come from training on top of a
+# policy that already clears, where flag-fsticky from scratch learned the level too slowly? The re-make waits.
+F2=~/runs/finetune
+C9=$(tree bcb0fcc)
+job ft-sticky-100000 $C9 $F2/ft-sticky-100000.json $F2/ft-sticky.log \
+  bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C9/models/ddqn-1-1.msgpack \
+  --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --train-sticky 0.25 --train-sticky-at frame \
+  --eval-sticky 0.25 --total-steps 100000 --keep-clears --fresh-episodes 1 --sticky 0 --run-root $F2 --no-progress --json
 F1=~/runs/flag-1m
 C8=$(tree e58cf51)
 for T in 500000 1000000; do
