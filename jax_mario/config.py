@@ -183,6 +183,8 @@ class Config:
     eval_sticky: float = _opt(0.0, "evaluation during training: its --eval-epsilon episodes under sticky actions "
                               "(each frame)", bounds=Bounds(0, 1, high_open=True))
     keep_clears: bool = _opt(False, "evaluation during training: keep the params of every greedy clear")
+    keep_evals: bool = _opt(False, "evaluation during training: keep the params of every evaluation (the members "
+                            "of a snapshot ensemble)")
     # -- the run ---------------------------------------------------------------------------------
     run_dir: str | None = _opt(None, "where to write the run (default runs/<variant>-<world>-<stage>-seed<seed>-"
                                "<timestamp>)", type=str)

@@ -18,8 +18,8 @@ writes its params to ``best.msgpack`` and its row to ``best.json``; one whose gr
 reaches the flag writes them to ``clear.msgpack`` and ``clear.json`` (the latest such, as that
 Mario project keeps its model: the params to watch clear the level), and with ``keep_clears`` to
 ``snapshots/clear-STEP.msgpack`` as well, every one of them: the members of a snapshot ensemble
-(jax_mario.learner.ensemble). Choosing the best of many
-evaluations flatters it: the figure to report for a chosen snapshot is a fresh evaluation on
+(jax_mario.learner.ensemble); ``keep_evals`` keeps every evaluation's as ``snapshots/eval-STEP.msgpack``.
+Choosing the best of many evaluations flatters it: the figure to report for a chosen snapshot is a fresh evaluation on
 other seeds (:data:`FRESH_STREAM`, bin/bench.py learn), never the episodes that chose it.
 """
 
@@ -54,6 +54,12 @@ def snapshot_name(agent_steps: int) -> str:
     """The name --keep-clears gives a greedy clear's params (and row) in SNAPSHOTS: zero-padded, so that
     a glob lists them in the order of training."""
     return f"clear-{agent_steps:010d}"
+
+
+def eval_name(agent_steps: int) -> str:
+    """``eval-0000500000``: the params of the evaluation at that step (``--keep-evals``), a member of a snapshot
+    ensemble (Huang et al. 2017) whether or not its greedy episode cleared."""
+    return f"eval-{agent_steps:010d}"
 
 
 def average_name(agent_steps: int) -> str:
@@ -177,6 +183,9 @@ class Evaluation(NoEvaluation):
             if c.keep_clears:
                 name = snapshot_name(agent_steps)
                 self._keep(params, row, f"{SNAPSHOTS}/{name}.msgpack", f"{SNAPSHOTS}/{name}.json")
+        if c.keep_evals:
+            name = eval_name(agent_steps)
+            self._keep(params, row, f"{SNAPSHOTS}/{name}.msgpack", f"{SNAPSHOTS}/{name}.json")
         return row
 
     def keep_average(self, average, agent_steps: int) -> None:

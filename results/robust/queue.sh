@@ -53,6 +53,19 @@ job ft-sticky-100000 $C9 $F2/ft-sticky-100000.json $F2/ft-sticky.log \
   bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C9/models/ddqn-1-1.msgpack \
   --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --train-sticky 0.25 --train-sticky-at frame \
   --eval-sticky 0.25 --total-steps 100000 --keep-clears --fresh-episodes 1 --sticky 0 --run-root $F2 --no-progress --json
+# 2026-12-25, session 9: a new VM again (~/runs gone: ft-sticky lost at ~20 min, flag-1m-seed0's 100k checkpoint with
+# it). ft-sticky reran from its start (done 06:22; its screens by hand, results/robust/COMMANDS.md). Next, the same
+# fine-tune without sticky actions in training, keeping every evaluation's params (--keep-evals, at the commit given as
+# this queue's first argument) for a snapshot ensemble of one lineage: the shipped agent and three ft-sticky snapshots
+# as one mean-Q agent won 57 of 100 where the shipped agent alone wins 41.8 % of 1,000.
+C10=$(tree "$1")
+F3=~/runs/ft-plain
+job ft-plain-200000 $C10 $F3/ft-plain-200000.json $F3/ft-plain.log \
+  bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
+  --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps 200000 --keep-clears --keep-evals \
+  --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
+echo "queue: all done"
+exit 0
 F1=~/runs/flag-1m
 C8=$(tree e58cf51)
 for T in 500000 1000000; do

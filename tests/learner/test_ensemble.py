@@ -26,7 +26,7 @@ from jax_mario.learner.networks import (
 from jax_mario.storage.checkpoint import load_params, save_params
 from jax_mario.storage.files import FileError
 from jax_mario.storage.shipped import load_policy
-from jax_mario.training.evaluation import SNAPSHOTS, snapshot_name
+from jax_mario.training.evaluation import SNAPSHOTS, eval_name, snapshot_name
 
 MODEL = Path(__file__).resolve().parents[2] / "models" / "ddqn-1-1.msgpack"
 CORRIDOR = corridor(1)
@@ -42,7 +42,7 @@ def run(tmp_path_factory):
     clear params differ."""
     d = tmp_path_factory.mktemp("ens") / "run"
     assert train_main([*CORRIDOR, "--run-dir", str(d), "--total-steps", "400", "--eval-every", "50",
-                       "--keep-clears"]) == 0
+                       "--keep-clears", "--keep-evals"]) == 0
     return d
 
 
@@ -60,6 +60,21 @@ def test_keep_clears_keeps_every_greedy_clear_with_its_row(run, capsys):
     # clear.msgpack is the latest of them, and each holds the params of its own step.
     assert kept[-1].read_bytes() == (run / "clear.msgpack").read_bytes()
     assert len({p.read_bytes() for p in kept}) == len(kept)
+
+
+def test_keep_evals_keeps_every_evaluation_clear_or_not_with_its_row(run):
+    with open(run / "evaluations.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    kept = sorted((run / SNAPSHOTS).glob("eval-*.msgpack"))
+    assert len(rows) == 8 and [p.stem for p in kept] == [eval_name(50 * k) for k in range(1, 9)]
+    assert {r["greedy_flag"] for r in rows} == {"0", "1"}  # members whether or not their greedy episode cleared
+    for path, row in zip(kept, rows):
+        assert json.loads(path.with_suffix(".json").read_text()) == json.loads(json.dumps(
+            {k: json.loads(v) for k, v in row.items()}))
+        if row["greedy_flag"] == "1":  # the same params as that step's clear snapshot
+            clear = run / SNAPSHOTS / f"{snapshot_name(int(row['agent_steps']))}.msgpack"
+            assert path.read_bytes() == clear.read_bytes()
+    assert kept[-1].read_bytes() != kept[0].read_bytes()
 
 
 def test_the_mean_of_two_members_that_differ_by_an_output_bias_is_shifted_by_half_of_it():
