@@ -64,6 +64,12 @@ job ft-plain-200000 $C10 $F3/ft-plain-200000.json $F3/ft-plain.log \
   bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
   --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps 200000 --keep-clears --keep-evals \
   --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
+# ft-plain's in-run rate rose over its last 100k (its last five evaluations 38 %, the last 70 %): on to 400k, the same
+# command (the bench continues the run from its checkpoint).
+job ft-plain-400000 $C10 $F3/ft-plain-400000.json $F3/ft-plain.log \
+  bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
+  --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps 400000 --keep-clears --keep-evals \
+  --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
 echo "queue: all done"
 exit 0
 F1=~/runs/flag-1m
