@@ -70,6 +70,12 @@ job ft-plain-400000 $C10 $F3/ft-plain-400000.json $F3/ft-plain.log \
   bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
   --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps 400000 --keep-clears --keep-evals \
   --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
+# 2026-12-25, session 10 (the VM and ~/runs kept): its last params won 60 % / 33 % of 100 fresh at 400k, and its in-run
+# rate still rose (210k-300k 35 %, 310k-400k 48 %): on to 600k, the same command, before the 1,000-episode finals.
+job ft-plain-600000 $C10 $F3/ft-plain-600000.json $F3/ft-plain.log \
+  bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
+  --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps 600000 --keep-clears --keep-evals \
+  --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
 echo "queue: all done"
 exit 0
 F1=~/runs/flag-1m
