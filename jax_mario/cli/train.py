@@ -1,5 +1,6 @@
 """``bin/train.py``: train DQN, Nature DQN or Double DQN with the paper's settings as defaults, or
---resume a run from its checkpoint; every message a user reads about a run's start and end.
+--resume a run from its checkpoint, or --fork it into a new run with some training settings changed;
+every message a user reads about a run's start and end.
 
 Exit codes: 0 done (or stopped by a signal with a checkpoint), 1 a run-time error (a bad or
 mismatched file, a non-finite loss), 2 invalid flags.
@@ -17,6 +18,7 @@ from jax_mario.presets import apply_preset, describe, preset_names
 from jax_mario.storage import rundir
 from jax_mario.storage.chunkstore import saved_anything
 from jax_mario.storage.files import FileError
+from jax_mario.storage.fork import check_changes, fork_run
 
 RESUMABLE = {"total_steps", "episodes"}  # what --resume may change
 
@@ -29,16 +31,33 @@ def train_main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its checkpoint, with its "
                         "own config; only --total-steps and --episodes may be given again")
+    parser.add_argument("--fork", metavar="RUN_DIR", help="go on from RUN_DIR's newest checkpoint (its replay, "
+                        "optimiser and episodes under way) in a new --run-dir, with the training settings given "
+                        "changed (sticky actions, exploration, the target's epsilon, the budget); RUN_DIR untouched")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--preset", metavar="NAME", help=f"start from a named set of settings "
                         f"({', '.join(preset_names())}, see jax_mario/presets.py); flags given explicitly win")
     add_config_flags(parser)
     args = vars(parser.parse_args(argv))
     resume, progress_bar = args.pop("resume"), not args.pop("no_progress")
-    preset = args.pop("preset")
+    preset, fork = args.pop("preset"), args.pop("fork")
 
     try:
-        if resume is not None:
+        if fork is not None:
+            if resume is not None or preset is not None:
+                parser.error("--fork cannot be given with --resume or --preset: the fork keeps its source's config "
+                             "but the settings given")
+            if "run_dir" not in args:
+                parser.error("--fork needs --run-dir NEW: the fork's own directory (its source stays as it is)")
+            run_dir = Path(args.pop("run_dir"))
+            if run_dir.exists():
+                parser.error(f"{run_dir} already exists: a fork needs a new --run-dir")
+            check_changes(args)
+            resume = fork  # the new directory is resumed: its checkpoint is the source's
+            config = fork_run(Path(fork), run_dir, args)
+            print(f"forked {fork} at agent step {rundir.checkpoint_meta(run_dir)['step']:,} into {run_dir}",
+                  file=sys.stderr)
+        elif resume is not None:
             if preset is not None:
                 parser.error("--preset cannot be given with --resume: the run keeps the config it began with")
             extra = sorted(set(args) - RESUMABLE)
