@@ -76,6 +76,13 @@ job ft-plain-600000 $C10 $F3/ft-plain-600000.json $F3/ft-plain.log \
   bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
   --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps 600000 --keep-clears --keep-evals \
   --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
+# 2026-12-25, session 10: the plain arm of fork-sticky (ft-plain's 600k checkpoint forked under per-frame sticky actions
+# to 800k: 39 % / 20 % of 100): the same checkpoint on to 800k without them; a hard-linked copy of the 600k run dir
+# stays in ~/runs/ft-plain-600k-linked for other forks.
+job ft-plain-800000 $C10 $F3/ft-plain-800000.json $F3/ft-plain.log \
+  bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
+  --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps 800000 --keep-clears --keep-evals \
+  --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
 echo "queue: all done"
 exit 0
 F1=~/runs/flag-1m
