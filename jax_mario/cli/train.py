@@ -18,7 +18,7 @@ from jax_mario.presets import apply_preset, describe, preset_names
 from jax_mario.storage import rundir
 from jax_mario.storage.chunkstore import saved_anything
 from jax_mario.storage.files import FileError
-from jax_mario.storage.fork import check_changes, fork_run
+from jax_mario.storage.fork import fork_run
 
 RESUMABLE = {"total_steps", "episodes"}  # what --resume may change
 
@@ -52,7 +52,6 @@ def train_main(argv: list[str] | None = None) -> int:
             run_dir = Path(args.pop("run_dir"))
             if run_dir.exists():
                 parser.error(f"{run_dir} already exists: a fork needs a new --run-dir")
-            check_changes(args)
             resume = fork  # the new directory is resumed: its checkpoint is the source's
             config = fork_run(Path(fork), run_dir, args)
             print(f"forked {fork} at agent step {rundir.checkpoint_meta(run_dir)['step']:,} into {run_dir}",

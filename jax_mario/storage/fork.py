@@ -66,16 +66,14 @@ def fork_run(source: Path, dest: Path, changes: dict) -> Config:
     new = old.continued(run_dir=str(dest), **changes)
     record = json.loads((source / "config.json").read_text())
     tmp = dest.with_name(dest.name + ".forking")
-    shutil.rmtree(tmp, ignore_errors=True)
+    shutil.rmtree(tmp, ignore_errors=True)  # a fork killed half-way
+    tmp.mkdir(parents=True)
     for entry in source.iterdir():
-        if entry.name in LINKED and entry.is_dir():
-            shutil.copytree(entry, tmp / entry.name, copy_function=_link_or_copy)
-        elif entry.is_dir():
-            shutil.copytree(entry, tmp / entry.name)
+        if entry.is_dir():
+            copy = _link_or_copy if entry.name in LINKED else shutil.copy2
+            shutil.copytree(entry, tmp / entry.name, copy_function=copy)
         elif entry.name != "config.json":
-            tmp.mkdir(parents=True, exist_ok=True)
             shutil.copy2(entry, tmp / entry.name)
-    tmp.mkdir(parents=True, exist_ok=True)
     forked = {"run_dir": str(source), "agent_steps": int(meta["step"]),
               "changed": {k: [getattr(old, k), getattr(new, k)] for k in sorted(changes)
                           if getattr(old, k) != getattr(new, k)},
@@ -87,11 +85,10 @@ def fork_run(source: Path, dest: Path, changes: dict) -> Config:
 
 
 def fork_differences(run_dir: Path) -> list[str]:
-    """The settings a forked run changed from its source (``name: old -> new``), [] for a run that is not one."""
+    """The names of the settings a forked run changed from its source, [] for a run that is not one."""
     record = json.loads((Path(run_dir) / "config.json").read_text())
     forked = record.get("forked_from")
     if not forked:
         return []
     source = Config.from_dict({**record["config"], **{k: v[0] for k, v in forked["changed"].items()}})
     return config_differences(source, Config.from_dict(record["config"]), ignore=("run_dir",))
-

@@ -60,29 +60,22 @@ job ft-sticky-100000 $C9 $F2/ft-sticky-100000.json $F2/ft-sticky.log \
 # as one mean-Q agent won 57 of 100 where the shipped agent alone wins 41.8 % of 1,000.
 C10=$(tree "$1")
 F3=~/runs/ft-plain
-job ft-plain-200000 $C10 $F3/ft-plain-200000.json $F3/ft-plain.log \
-  bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
-  --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps 200000 --keep-clears --keep-evals \
-  --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
-# ft-plain's in-run rate rose over its last 100k (its last five evaluations 38 %, the last 70 %): on to 400k, the same
-# command (the bench continues the run from its checkpoint).
-job ft-plain-400000 $C10 $F3/ft-plain-400000.json $F3/ft-plain.log \
-  bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
-  --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps 400000 --keep-clears --keep-evals \
-  --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
+ft_plain() {  # ft_plain TOTAL: the fine-tune to TOTAL agent steps (the bench continues the run from its checkpoint)
+  job ft-plain-$1 $C10 $F3/ft-plain-$1.json $F3/ft-plain.log \
+    bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
+    --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps $1 --keep-clears --keep-evals \
+    --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
+}
+ft_plain 200000
+# ft-plain's in-run rate rose over its last 100k (its last five evaluations 38 %, the last 70 %): on to 400k.
+ft_plain 400000
 # 2026-12-25, session 10 (the VM and ~/runs kept): its last params won 60 % / 33 % of 100 fresh at 400k, and its in-run
-# rate still rose (210k-300k 35 %, 310k-400k 48 %): on to 600k, the same command, before the 1,000-episode finals.
-job ft-plain-600000 $C10 $F3/ft-plain-600000.json $F3/ft-plain.log \
-  bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
-  --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps 600000 --keep-clears --keep-evals \
-  --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
+# rate still rose (210k-300k 35 %, 310k-400k 48 %): on to 600k, before the 1,000-episode finals.
+ft_plain 600000
 # 2026-12-25, session 10: the plain arm of fork-sticky (ft-plain's 600k checkpoint forked under per-frame sticky actions
 # to 800k: 39 % / 20 % of 100): the same checkpoint on to 800k without them; a hard-linked copy of the 600k run dir
 # stays in ~/runs/ft-plain-600k-linked for other forks.
-job ft-plain-800000 $C10 $F3/ft-plain-800000.json $F3/ft-plain.log \
-  bin/bench.py learn --preset flag --seeds 0 --target-epsilon 0.05 --init-params $C10/models/ddqn-1-1.msgpack \
-  --epsilon-start 0.05 --epsilon-end 0.05 --learning-starts 10000 --total-steps 800000 --keep-clears --keep-evals \
-  --fresh-episodes 1 --sticky 0 --run-root $F3 --no-progress --json
+ft_plain 800000
 echo "queue: all done"
 exit 0
 F1=~/runs/flag-1m
