@@ -76,6 +76,16 @@ ft_plain 600000
 # to 800k: 39 % / 20 % of 100): the same checkpoint on to 800k without them; a hard-linked copy of the 600k run dir
 # stays in ~/runs/ft-plain-600k-linked for other forks.
 ft_plain 800000
+# 2026-12-25, session 11: the 800k last params won 46 % of 100 (seed 126), under the 60 % the rule written before the
+# screens asked to go on to 1M (results/robust/COMMANDS.md 12:35): ft-plain stops at 800k and the CPU goes to issue 38,
+# the paper's DQN (no target network) with the flag preset, seed 0, to 1,000,000 agent steps, evaluated every 10,000
+# as flag-eval-seed0 (the DDQN run) was; every greedy clear kept. At e8e779b; SIGTERM'd at each session's end and
+# resumed by rerunning this queue (the bench continues the run from its checkpoint).
+F4=~/runs/issue38
+C11=$(tree e8e779b)
+job dqn-1m-seed0 $C11 $F4/dqn-seed0-1000000.json $F4/dqn-seed0.log \
+  bin/bench.py learn --preset flag --variant dqn --seeds 0 --total-steps 1000000 --keep-clears \
+  --fresh-episodes 1 --sticky 0 --run-root $F4/dqn --no-progress --json
 echo "queue: all done"
 exit 0
 F1=~/runs/flag-1m
