@@ -86,6 +86,15 @@ C11=$(tree e8e779b)
 job dqn-1m-seed0 $C11 $F4/dqn-seed0-1000000.json $F4/dqn-seed0.log \
   bin/bench.py learn --preset flag --variant dqn --seeds 0 --total-steps 1000000 --keep-clears \
   --fresh-episodes 1 --sticky 0 --run-root $F4/dqn --no-progress --json
+# Then DDQN seed 1 at the same code (flag-eval-seed0, DDQN seed 0, ran at 4d286bd, whose runs are not bit-identical to
+# today's after the first update): a second DDQN curve, and one that differs from the DQN run in the variant and the
+# seed only; then the Nature DQN (dqn-target), seed 0, if the budget allows.
+job ddqn-1m-seed1 $C11 $F4/ddqn-seed1-1000000.json $F4/ddqn-seed1.log \
+  bin/bench.py learn --preset flag --variant ddqn --seeds 1 --total-steps 1000000 --keep-clears \
+  --fresh-episodes 1 --sticky 0 --run-root $F4/ddqn --no-progress --json
+job dqn-target-1m-seed0 $C11 $F4/dqn-target-seed0-1000000.json $F4/dqn-target-seed0.log \
+  bin/bench.py learn --preset flag --variant dqn-target --seeds 0 --total-steps 1000000 --keep-clears \
+  --fresh-episodes 1 --sticky 0 --run-root $F4/dqn-target --no-progress --json
 echo "queue: all done"
 exit 0
 F1=~/runs/flag-1m
