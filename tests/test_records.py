@@ -219,16 +219,16 @@ def random_policy() -> list[str]:
 
 
 def front_door() -> list[str]:
-    """The paragraphs above the set-up: the shipped agent (issue 37's final figures: the 420k clear fine-tuned 600k
-    agent steps more), the one it replaced, the demo preset's, pure RL's first clear and its robustness."""
+    """The paragraphs above the set-up: the shipped agent (issue 37's final figures: the 420k clear fine-tuned 800k
+    agent steps more, the last 200k at a quarter of the learning rate), the one it replaced (the fine-tune's 600k
+    params), the demo preset's, pure RL's first clear and its robustness."""
     before = read_json("robust/flag-tepsilon-seed0/clear-0000420000.json")
-    clear = read_json("robust/ft-plain-seed0/clear-0000600000.json")
-    final = [read_json(f"robust/final/ft-plain-seed0-600k-{w}.json")
-             for w in ("eps002-seed3003", "sticky025-eps002-seed3004")]
-    old = [read_json(f"robust/final/flag-tepsilon-seed0-clear-420k-{w}.json")
-           for w in ("eps002-seed3001", "sticky025-eps002-seed3002")]
-    probe_ship = read_json("perturbation/ft-plain-seed0-clear-600k-every4.json")
-    probe_old = read_json("perturbation/flag-tepsilon-seed0-clear-420k-every4.json")
+    clear = read_json("robust/fork-lr-seed0/clear-0000800000.json")  # its wall seconds count the fine-tune's before
+    final = [read_json(f"robust/final/fork-lr-800k-{w}.json") for w in ("eps002-seed3005", "sticky025-eps002-seed3006")]
+    old = [read_json(f"robust/final/ft-plain-seed0-600k-{w}.json")
+           for w in ("eps002-seed3003", "sticky025-eps002-seed3004")]
+    probe_ship = read_json("perturbation/fork-lr-seed0-clear-800k-every4.json")
+    probe_old = read_json("perturbation/ft-plain-seed0-clear-600k-every4.json")
     demo = bench_seed("demo/demo-seed0/bench.json")
     rows = evaluations("flag-eval/flag-seed0")
     first = first_clear(rows)
@@ -245,8 +245,8 @@ def front_door() -> list[str]:
         f" {whole((before['wall_seconds'] + clear['wall_seconds']) / 60)} minutes of training in all",
         f"it wins {rate[0]} at the paper's epsilon 0.02 and {rate[1]} under sticky actions",
         f"loses the episode {pct(probe_ship['lost'])} % of the time ({lost} of {probe_ship['branches']};",
-        f"won {pct(old[0]['win_rate'])} % and {pct(old[1]['win_rate'])} % of 1,000 each way and lost"
-        f" {pct(probe_old['lost'])} % of its wrong actions",
+        f"won {pct(old[0]['win_rate'])} % and {pct(old[1]['win_rate'])} % of 1,000 each way"
+        f" and lost {pct(probe_old['lost'])} % of its wrong actions",
         f"greedily but won {pct(demo['best']['eval']['win_rate'])} % of 100 fresh episodes and"
         f" {pct(demo['sticky']['eval']['win_rate'])} % under sticky actions",
         f"first cleared 1-1 greedily at {whole(first['agent_steps'])} agent steps (the flag preset, seed 0,"
@@ -301,9 +301,9 @@ def test_random_policy_row():
 
 
 def test_front_door():
-    """The README's opening paragraphs: the shipped agent's steps, minutes, 59 % and 37 % of 1,000 with their
-    intervals (robust/final/), the one it replaced's 42 % and 22 %, the demo preset's 19 % and 1 %
-    (demo/demo-seed0/bench.json), the probes' 13 % and 31 % (perturbation/*-every4.json), pure RL's first clear,
+    """The README's opening paragraphs: the shipped agent's steps, minutes, 64 % and 50 % of 1,000 with their
+    intervals (robust/final/), the one it replaced's 59 % and 37 %, the demo preset's 19 % and 1 %
+    (demo/demo-seed0/bench.json), the probes' 15 % and 13 % (perturbation/*-every4.json), pure RL's first clear,
     6,790 episodes, 66 % and the evaluations' 5.5 % of the wall time (flag-eval/flag-seed0/evaluations.csv)."""
     assert_stated(*front_door())
 
@@ -313,7 +313,7 @@ def test_front_door():
     (pure_rl_300k, "(1,752, 1,752, 1,413; last five)", "(1,752, 1,753, 1,413; last five)"),
     (variants, "DQN 636,", "DQN 637,"),
     (demo_preset, "8, 13 and 12 of 20", "8, 13 and 13 of 20"),
-    (front_door, "[34, 40]", "[34, 41]"),
+    (front_door, "[47, 53]", "[47, 54]"),
 ])
 def test_a_planted_wrong_figure_fails(figures, right, wrong):
     """The check bites: the README with one figure planted wrong (issue 36's own errors among them)

@@ -1,9 +1,11 @@
 """The agent that ships with the project (models/ddqn-1-1.msgpack, issue 37) clears 1-1, and carries its figures.
 
 It is pure RL: the flag preset with ``--target-epsilon 0.05``, seed 0, whose greedy clear at 420,000 agent steps
-(results/robust/flag-tepsilon-seed0/clear-0000420000.msgpack, the agent shipped before) was fine-tuned 600,000 agent
-steps more at epsilon 0.05 (``--init-params``, run ft-plain-seed0: results/robust/ft-plain-seed0/), its last params a
-greedy clear, exported with bin/export.py and the 1,000-episode figures of docs/evaluation.md's protocol. The
+(results/robust/flag-tepsilon-seed0/clear-0000420000.msgpack) was fine-tuned 600,000 agent steps more at epsilon 0.05
+(``--init-params``, run ft-plain-seed0: results/robust/ft-plain-seed0/), whose 600k state was forked at a quarter of
+the learning rate for 200,000 more (``--fork ... --lr 0.0000625``, run fork-lr-seed0: results/robust/fork-lr-seed0/),
+its last params a greedy clear, exported with bin/export.py and the 1,000-episode figures of docs/evaluation.md's
+protocol. The
 emulator is deterministic, so at epsilon 0 the one episode below is its greedy clear frame for frame; under sticky
 actions the draws are seeded, so the README's GIF, a clear under sticky actions, replays from its seed.
 """
@@ -21,21 +23,25 @@ from jax_mario.playback.episodes import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[2]
 MODEL = ROOT / "models" / "ddqn-1-1.msgpack"
-CLEAR = ROOT / "results" / "robust" / "ft-plain-seed0" / "clear-0000600000.msgpack"
+CLEAR = ROOT / "results" / "robust" / "fork-lr-seed0" / "clear-0000800000.msgpack"
 BEFORE = ROOT / "results" / "robust" / "flag-tepsilon-seed0" / "clear-0000420000.msgpack"  # where the fine-tune began
-GIF_SEED = 9  # the README's GIF: evaluate.py MODEL --episodes 1 --epsilon 0.02 --sticky 0.25 --seed 7 --record
+GIF_SEED = 9  # the README's GIF: evaluate.py MODEL --episodes 1 --epsilon 0.02 --sticky 0.25 --seed 9 --record
 
 
 def record() -> dict:
     return json.loads(MODEL.with_suffix(".json").read_text())
 
 
-def test_the_shipped_agent_is_the_fine_tunes_600k_clear_with_its_config_and_lineage_beside_it():
+def test_the_shipped_agent_is_the_lr_forks_800k_clear_with_its_config_and_lineage_beside_it():
     config, model = record()["config"], record()["model"]
     assert (config["world"], config["stage"], config["actions"], record()["preset"]) == (1, 1, "paper", "flag")
     assert (config["target_epsilon"], config["stall_steps"], config["dueling"]) == (0.05, 100, True)
     assert (config["epsilon_start"], config["epsilon_end"], config["train_sticky"]) == (0.05, 0.05, 0.0)
-    assert model["params"] == "clear" and model["agent_steps"] == 600_000 and model["chosen_by"]["greedy_flag"] == 1
+    assert model["params"] == "clear" and model["agent_steps"] == 800_000 and model["chosen_by"]["greedy_flag"] == 1
+    # Forked from the fine-tune's 600k checkpoint with the learning rate the one change (a quarter of the paper's).
+    forked = record()["forked_from"]
+    assert forked["agent_steps"] == 600_000 and forked["changed"]["lr"] == [2.5e-4, 6.25e-5]
+    assert config["lr"] == 6.25e-5
     assert MODEL.read_bytes() == CLEAR.read_bytes()  # the run's own file, byte for byte
     # The fine-tune began from the agent shipped before, by its digest.
     assert record()["init_params_sha256"] == hashlib.sha256(BEFORE.read_bytes()).hexdigest()

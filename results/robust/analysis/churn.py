@@ -34,15 +34,15 @@ for e in range(episodes + 1):
         obs, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             break
-O = np.stack(obs_all)
+states = np.stack(obs_all)
 
 
 def greedy(params) -> np.ndarray:
-    return np.concatenate([np.asarray(q(params, O[i:i + 256])).argmax(-1) for i in range(0, len(O), 256)])
+    return np.concatenate([np.asarray(q(params, states[i:i + 256])).argmax(-1) for i in range(0, len(states), 256)])
 
 
 g_ref = greedy(ref)
-out = {"reference": str(ref_path), "states": len(O), "episodes_at_0.05": episodes, "lineages": {}}
+out = {"reference": str(ref_path), "states": len(states), "episodes_at_0.05": episodes, "lineages": {}}
 for spec in sys.argv[3:]:
     label, paths = spec.split("=", 1)
     acts = [greedy(load_policy(Path(p), n, dueling)) for p in paths.split(",")]
