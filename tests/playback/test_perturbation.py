@@ -116,5 +116,6 @@ def test_the_command_writes_its_branches_and_summary(tmp_path, capsys):
     result = json.loads(capsys.readouterr().out)
     lines = out.read_text().splitlines()
     assert lines[0] == "step,x_pos,greedy,action,outcome,end_x,steps_after"
-    assert len(lines) - 1 == result["branches"] == 4 * 4 and result["horizon"] == 5
+    sampled = len(range(0, result["greedy"]["length"], 100))  # steps 0, 100, 200, ... of its greedy path
+    assert sampled >= 3 and len(lines) - 1 == result["branches"] == sampled * 4 and result["horizon"] == 5
     assert perturb_main([str(tmp_path / "missing.msgpack")]) == 1
