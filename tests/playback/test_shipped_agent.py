@@ -5,9 +5,8 @@ It is pure RL: the flag preset with ``--target-epsilon 0.05``, seed 0, whose gre
 (``--init-params``, run ft-plain-seed0: results/robust/ft-plain-seed0/), whose 600k state was forked at a quarter of
 the learning rate for 200,000 more (``--fork ... --lr 0.0000625``, run fork-lr-seed0: results/robust/fork-lr-seed0/),
 its last params a greedy clear, exported with bin/export.py and the 1,000-episode figures of docs/evaluation.md's
-protocol. The
-emulator is deterministic, so at epsilon 0 the one episode below is its greedy clear frame for frame; under sticky
-actions the draws are seeded, so the README's GIF, a clear under sticky actions, replays from its seed.
+protocol. The emulator is deterministic, so at epsilon 0 the one episode below is its greedy clear frame for frame;
+under sticky actions the draws are seeded, so the README's GIF, a clear under sticky actions, replays from its seed.
 """
 
 from __future__ import annotations
